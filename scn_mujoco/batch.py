@@ -25,6 +25,7 @@ import numpy as np
 from scn_mujoco.constants import TIME_LIMIT
 from scn_mujoco.controllers.social_force import capped_velocity, social_accelerations, stack_params
 from scn_mujoco.errors import ConfigError, SimulationError
+from scn_mujoco.recorder import warning_text
 from scn_mujoco.robots import ACTUATOR_MOTOR, ACTUATOR_VELOCITY, RobotSpec
 from scn_mujoco.scenarios import Scenario
 from scn_mujoco.world import World
@@ -137,9 +138,7 @@ def run_social_force_batch(
         running &= ~finished
     for d, s in zip(datas, scenarios, strict=True):
         if any(d.warning[i].number for i in range(len(d.warning))):
-            names = [w.name for w in mujoco.mjtWarning][: len(d.warning)]
-            hits = [names[i] for i in range(len(d.warning)) if d.warning[i].number]
-            raise SimulationError(f"scenario seed {s.seed}: MuJoCo warned {', '.join(hits)}")
+            raise SimulationError(f"scenario seed {s.seed}: MuJoCo warned {warning_text(d)}")
     return [
         EpisodeResult(
             positions=positions[: end_step[b] + 1, b].copy(),

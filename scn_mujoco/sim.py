@@ -24,6 +24,7 @@ from scn_mujoco.controllers.actuation import ActuatorDriver
 from scn_mujoco.controllers.base import Observation, PlanarForce, PlanarVelocity, Policy
 from scn_mujoco.controllers.velocity import VelocityController
 from scn_mujoco.errors import ConfigError, SimulationError
+from scn_mujoco.recorder import warning_text
 from scn_mujoco.robots import RobotSpec
 from scn_mujoco.scenarios import Scenario
 from scn_mujoco.trajectory import Trajectory
@@ -159,7 +160,7 @@ class Simulator:
             if warn != warn0 or not np.isfinite(d.qpos).all():
                 raise SimulationError(
                     f"MuJoCo reported an unstable state at control step {k + 1}"
-                    f" (t = {(k + 1) * dt:.1f} s): {_warning_text(d)}"
+                    f" (t = {(k + 1) * dt:.1f} s): {warning_text(d)}"
                 )
             positions[k + 1] = d.xpos[idx.body, :2]
             velocities[k + 1] = d.qvel[idx.dof[:, :2]]
@@ -214,12 +215,6 @@ def _scan_contacts(
             continue
         if pen > out.get(key, -np.inf):
             out[key] = float(pen)
-
-
-def _warning_text(d: mujoco.MjData) -> str:
-    names = [w.name for w in mujoco.mjtWarning][: len(d.warning)]
-    hits = [names[i] for i in range(len(d.warning)) if d.warning[i].number]
-    return ", ".join(hits) or "non-finite state"
 
 
 def _collect_infos(infos: dict[str, list], n_steps: int) -> dict[str, np.ndarray]:
