@@ -13,13 +13,12 @@ Every control step, for its one agent i:
    :func:`scn_mujoco.topology.topologies`), enumerated once.
 4. **ScoreTopologies**: the learned P(tau | M_T^i, a) for all collision-free actions in one
    batched model call.
-5. **MinimizeUtilityCost**: C(a) = lambda E(a) + (1 - lambda) H(a), lambda = 0.6. H is the
-   entropy [nats] of the predicted topology distribution. E is the distance from the action's
-   last waypoint to the goal divided by the action's length L = 0.72 m, i.e. measured in
-   "actions' worth of progress": unscaled metres would make E depend on the arena size, while
-   one action-length is the natural unit of what one decision can change, and it puts the
-   spread of E over the action set (0 for heading at the goal, ~1 for heading sideways) on the
-   same order as the spread of H between actions (a few tenths of a nat up to ~1).
+5. **MinimizeUtilityCost**: C(a) = lambda E(a) + (1 - lambda) H(a), lambda = 0.6 by default.
+   H is the entropy [nats] of the predicted topology distribution; E is, as in the paper, the
+   Euclidean distance [m] from the action's last waypoint to the goal (``efficiency="metres"``,
+   the default). ``efficiency="action_lengths"`` divides E by the action's length L = 0.72 m
+   (an earlier choice of this project, which makes the effective lambda 0.68); it is kept
+   only as an ablation.
 
 The chosen action's first segment is executed as a velocity (vx, vy, 0) through the robot's
 velocity controller, slowed inside the last step so as not to overshoot the goal. The first 5
@@ -76,9 +75,20 @@ def _collision_checker(arena: Arena, robot: RobotSpec, n_actions: int, n_waypoin
     return PathCollisionChecker(arena, robot, n_actions, n_waypoints, np.array(radii))
 
 
-def utility_cost(E: np.ndarray, H: np.ndarray, lam: float, length: float) -> np.ndarray:
-    """C(a) = lam E(a) / length + (1 - lam) H(a) (see the module docstring for the scaling)."""
-    return lam * E / length + (1.0 - lam) * H
+#: Units of the efficiency term E: the paper's metres, or action lengths (ablation only).
+EFFICIENCY_UNITS = ("metres", "action_lengths")
+
+
+def utility_cost(E: np.ndarray, H: np.ndarray, lam: float, scale: float = 1.0) -> np.ndarray:
+    """C(a) = lam E(a) / scale + (1 - lam) H(a).
+
+    Args:
+        E: (A,) distances [m] from each action's end to the goal.
+        H: (A,) entropies [nats].
+        lam: lambda in [0, 1].
+        scale: unit of E [m]: 1 (the paper's metres) or the action length (ablation).
+    """
+    return lam * E / scale + (1.0 - lam) * H
 
 
 class SCNPlanner:
@@ -89,14 +99,17 @@ class SCNPlanner:
         scenario: the scene (arena, starts, goals, social-force parameters for the warm-up).
         robots: every agent's robot model (the planner's own footprint and the others' radii).
         model: a trained action-conditioned topology predictor for n agents.
-        lam: lambda of the utility cost.
+        lam: lambda of the utility cost, in [0, 1].
+        efficiency: unit of E, ``"metres"`` (the paper's, default) or ``"action_lengths"``
+            (E divided by the action length; ablation only).
         warmup: steps of social force before planning.
     """
 
     name = "scn"
 
     def __init__(self, agent: int, scenario: Scenario, robots: Sequence[RobotSpec], model: Any,
-                 *, lam: float = LAMBDA, warmup: int = SF_WARMUP_STEPS) -> None:
+                 *, lam: float = LAMBDA, efficiency: str = "metres",
+                 warmup: int = SF_WARMUP_STEPS) -> None:
         n = scenario.n_agents
         if model.config.n != n or not model.config.with_action:
             raise CheckpointError(
@@ -105,6 +118,9 @@ class SCNPlanner:
             )
         if not 0.0 <= lam <= 1.0:
             raise ConfigError(f"lambda must lie in [0, 1], got {lam}")
+        if efficiency not in EFFICIENCY_UNITS:
+            raise ConfigError(f"unknown efficiency unit {efficiency!r}; choose one of:"
+                              f" {', '.join(EFFICIENCY_UNITS)}")
         self.agent = agent
         self.n = n
         self.model = model
@@ -115,6 +131,8 @@ class SCNPlanner:
         self.order = np.array([agent] + [j for j in range(n) if j != agent])
         self.headings, self.offsets = action_offsets()
         self.length = float(np.linalg.norm(self.offsets[0, -1]))
+        self.efficiency = efficiency
+        self.e_scale = self.length if efficiency == "action_lengths" else 1.0
         self.topologies = topologies(n, model.config.K)
         others = self.order[1:]
         self.checker = _collision_checker(
@@ -185,7 +203,7 @@ class SCNPlanner:
             probs = self.score(self.context(obs.history), paths[free])
             p = np.clip(probs, 1e-12, 1.0)
             H[free] = -(probs * np.log(p)).sum(axis=1)
-            cost[free] = utility_cost(E[free], H[free], self.lam, self.length)
+            cost[free] = utility_cost(E[free], H[free], self.lam, self.e_scale)
             best = int(np.nanargmin(cost))
             direction = paths[best, 0] - pos
         else:

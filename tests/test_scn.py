@@ -88,7 +88,7 @@ def test_planner_never_picks_a_colliding_action_and_cost_matches() -> None:
     free = info["collision_free"].astype(bool)
     assert 0 < free.sum() < 31
     assert free[info["chosen_action"]]
-    # Direct computation of C(a) = lambda E / L + (1 - lambda) H for the free actions.
+    # Direct computation of C(a) = lambda E + (1 - lambda) H (E in metres) for the free actions.
     paths = planner.candidate_paths(positions[0])
     from scn_mujoco.topology import to_agent_frame, topologies
 
@@ -101,8 +101,8 @@ def test_planner_never_picks_a_colliding_action_and_cost_matches() -> None:
     np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-5)
     H = -(probs * np.log(np.clip(probs, 1e-12, 1))).sum(axis=1)
     E = np.linalg.norm(paths[free, -1] - goals[0], axis=1)
-    np.testing.assert_allclose(info["cost"][free], 0.6 * E / 0.72 + 0.4 * H, rtol=1e-5)
-    np.testing.assert_allclose(info["cost"][free], utility_cost(E, H, 0.6, 0.72), rtol=1e-6)
+    np.testing.assert_allclose(info["cost"][free], 0.6 * E + 0.4 * H, rtol=1e-5)
+    np.testing.assert_allclose(info["cost"][free], utility_cost(E, H, 0.6), rtol=1e-6)
     assert np.isnan(info["cost"][~free]).all()
     best = int(np.nanargmin(info["cost"]))
     assert best == info["chosen_action"]
