@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.topology import token_names
 
 from .dataset import Dataset, open_dataset
@@ -41,6 +42,7 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     g.add_argument("--max-chunks", type=int, default=None,
                    help="stop after this many chunks (continue later with --resume)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(g)
     g.set_defaults(func=_generate)
     i = sub.add_parser("info", help="sizes and tau_1 token frequencies of a dataset (markdown)")
     i.add_argument("path", type=Path)
@@ -52,7 +54,7 @@ def _generate(args: argparse.Namespace) -> int:
     spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed, args.robot)
     r = generate_dataset(args.out, spec, workers=args.workers, resume=args.resume,
                          chunk_size=args.chunk_size, progress=not args.no_progress,
-                         max_chunks=args.max_chunks)
+                         max_chunks=args.max_chunks, backend=spec_from_args(args))
     rate = f"{r.experiments_per_s:.1f} experiments/s" if r.experiments_written else "nothing to do"
     if r.complete:
         print(f"{spec.name}: {r.path} complete; this run wrote {r.experiments_written} experiments"

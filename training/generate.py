@@ -40,6 +40,7 @@ import numpy as np
 from tqdm import tqdm
 
 from scn_mujoco.arenas import ARENAS, Arena, make_arena
+from scn_mujoco.backend import BackendSpec, make_backend
 from scn_mujoco.batch import run_social_force_batch
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, T_F, T_H, T_P, TIME_LIMIT, K
 from scn_mujoco.controllers.social_force import SocialForceParams
@@ -290,9 +291,14 @@ def _write_chunk(f: h5py.File, r: ChunkResult) -> None:
 
 
 def _results(
-    spec: DatasetSpec, chunks: list[tuple[int, int]], workers: int
+    spec: DatasetSpec, chunks: list[tuple[int, int]], workers: int,
+    backend: BackendSpec | None = None,
 ) -> Iterator[ChunkResult]:
     tasks = [(spec, a, b) for a, b in chunks]
+    if tasks and backend is not None and backend.name != "local":
+        with make_backend(dataclasses.replace(backend, workers=workers)) as runner:
+            yield from runner.run(_run_task, tasks, ordered=True)
+        return
     procs = min(workers, len(tasks))
     if procs <= 1:
         yield from map(_run_task, tasks)
@@ -312,6 +318,7 @@ def generate_dataset(
     progress: bool = True,
     max_chunks: int | None = None,
     on_chunk: Callable[[ChunkResult], None] | None = None,
+    backend: BackendSpec | None = None,
 ) -> GenerationResult:
     """Generate (or finish) the dataset ``spec`` at ``path``.
 
@@ -325,6 +332,8 @@ def generate_dataset(
         max_chunks: stop after writing this many chunks (incremental runs, tests); the partial
             file is then left for ``resume``.
         on_chunk: called with each chunk after it is written and marked done.
+        backend: ``ray`` runs the chunks as Ray tasks (:mod:`scn_mujoco.backend`; ``workers``
+            sizes a private instance); None or ``local``: the process pool below.
 
     Raises:
         ConfigError: bad spec or options. DatasetError: output exists (without ``resume``), or
@@ -336,6 +345,8 @@ def generate_dataset(
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1 or chunk_size < 1 or (max_chunks is not None and max_chunks < 1):
         raise ConfigError("workers, chunk size and max chunks must be positive")
+    if backend is not None:
+        backend.preflight()
     arena = make_arena(spec.arena)
     scenario_from_seed(arena, spec.n_agents, experiment_seed(spec.seed, 0))  # fits the arena?
     partial = partial_path(path)
@@ -365,7 +376,7 @@ def generate_dataset(
             todo = todo[:max_chunks]
         bar = tqdm(total=sum(b - a for a, b in todo), unit="exp", desc=spec.name,
                    disable=not progress, smoothing=0.05, dynamic_ncols=True)
-        with bar, contextlib.closing(_results(spec, todo, workers)) as results:
+        with bar, contextlib.closing(_results(spec, todo, workers, backend)) as results:
             for r in results:
                 _write_chunk(f, r)
                 written += r.stop - r.start

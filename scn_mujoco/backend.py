@@ -1,0 +1,308 @@
+"""Back ends that run a list of idempotent tasks: a local process pool, or Ray.
+
+A *task* is an argument of a module-level function ``fn(task) -> result`` that depends on its
+argument alone (a dataset chunk, a study scenario): running it twice gives the same result, so a
+back end may rerun a task whose worker died, and results are the same whichever back end or
+number of workers runs them. The driver (the caller of :meth:`Backend.run`) receives each
+task's result exactly once and is the only one to write shared outputs.
+
+* ``local`` (the default): ``multiprocessing`` with the ``spawn`` start method (fresh
+  interpreters: no MuJoCo or OpenGL state inherited through fork); one worker runs the tasks in
+  this process. Its per-task overhead is far lower than Ray's on one machine.
+* ``ray``: one Ray task per task (``num_cpus=1``, ``max_retries``: a task whose worker process
+  dies is rerun by Ray; exceptions raised by the task itself are not retried but re-raised here).
+  Without an address a private Ray instance is started on this machine with ``workers`` CPUs,
+  bound to the loopback address only and without dashboard or usage reporting, and shut down on
+  :meth:`Backend.close`; with an address (``auto``, ``HOST:PORT``) the running cluster is used and
+  left running. At most ``2 x CPUs`` tasks are in flight, so results never pile up in the object
+  store.
+
+Both back ends call ``worker_init()`` once per worker process before its first task (for
+instance to set torch's thread count), and in this process for the in-process path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import multiprocessing as mp
+import os
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TypeVar
+
+from scn_mujoco.errors import ConfigError, ScnError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Back-end names accepted by ``--backend``.
+BACKENDS = ("local", "ray")
+#: Times Ray reruns a task whose worker process died (Ray's own default is 3 as well).
+DEFAULT_MAX_RETRIES = 3
+#: Set before ``import ray`` when this module starts a private instance: Ray then binds every
+#: server to the loopback address (it otherwise resolves 127.0.0.1 to the machine's address and
+#: listens on all interfaces) and sends no usage statistics.
+_LOCAL_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+class BackendError(ScnError, RuntimeError):
+    """A back end cannot start (Ray missing or unreachable) or lost a task for good."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BackendSpec:
+    """Which back end runs the tasks and how (the ``--backend``/``--workers`` options).
+
+    Attributes:
+        name: ``local`` or ``ray``.
+        workers: local: worker processes (1 = in this process; None = CPU cores). ray without
+            an address: CPUs of the private instance (None = CPU cores); with an address: unused
+            (the cluster's CPUs decide).
+        ray_address: None = start a private local Ray instance; ``auto`` or ``HOST:PORT`` = join
+            a running cluster.
+        max_retries: Ray reruns of a task whose worker process died.
+    """
+
+    name: str = "local"
+    workers: int | None = None
+    ray_address: str | None = None
+    max_retries: int = DEFAULT_MAX_RETRIES
+
+    def validate(self) -> None:
+        """Raise ConfigError on an unknown back end, workers < 1 or max_retries < 0."""
+        if self.name not in BACKENDS:
+            raise ConfigError(f"unknown backend {self.name!r}; choose one of: "
+                              f"{', '.join(BACKENDS)}")
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError(f"--workers must be positive, got {self.workers}")
+        if self.max_retries < 0:
+            raise ConfigError(f"max retries must be >= 0, got {self.max_retries}")
+        if self.ray_address is not None and self.name != "ray":
+            raise ConfigError("--ray-address needs --backend ray")
+        if self.ray_address is not None and not self.ray_address.strip():
+            raise ConfigError("--ray-address is empty (use auto or HOST:PORT)")
+
+    def preflight(self) -> None:
+        """:meth:`validate`, and for ``ray`` check that Ray imports (before any output exists).
+
+        Raises:
+            ConfigError: bad options. BackendError: Ray is not installed.
+        """
+        self.validate()
+        if self.name == "ray":
+            import_ray(local=self.ray_address is None)
+
+    def resolved_workers(self) -> int:
+        """``workers``, or the number of CPU cores when None."""
+        return self.workers if self.workers is not None else (os.cpu_count() or 1)
+
+
+class Backend:
+    """Runs ``fn`` over tasks; use as a context manager (``close`` ends workers it started)."""
+
+    name = "base"
+
+    def run(self, fn: Callable[[T], R], tasks: Sequence[T], *, ordered: bool = True
+            ) -> Iterator[R]:
+        """Yield ``fn(task)`` for every task, each exactly once.
+
+        Args:
+            fn: a module-level function (workers import it by name).
+            tasks: picklable arguments.
+            ordered: yield in task order (else in completion order).
+
+        Raises:
+            ScnError: re-raised from a task (its type kept). BackendError: a task lost for good.
+        """
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release what this back end started (idempotent)."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _noop() -> None:
+    pass
+
+
+class LocalBackend(Backend):
+    """A ``spawn`` process pool of ``workers`` processes (1: in this process)."""
+
+    name = "local"
+
+    def __init__(self, workers: int, worker_init: Callable[[], None] | None = None) -> None:
+        if workers < 1:
+            raise ConfigError(f"workers must be positive, got {workers}")
+        self.workers = workers
+        self.worker_init = worker_init or _noop
+
+    def run(self, fn: Callable[[T], R], tasks: Sequence[T], *, ordered: bool = True
+            ) -> Iterator[R]:
+        tasks = list(tasks)
+        procs = min(self.workers, len(tasks))
+        if procs <= 1:
+            self.worker_init()
+            yield from map(fn, tasks)
+            return
+        with mp.get_context("spawn").Pool(procs, initializer=self.worker_init) as pool:
+            it = pool.imap(fn, tasks) if ordered else pool.imap_unordered(fn, tasks)
+            yield from it
+
+
+_WORKER_READY: set[str] = set()  # worker_init functions already run in this process
+
+
+def _ray_call(fn: Callable[[Any], Any], worker_init: Callable[[], None], task: Any) -> Any:
+    """Body of every Ray task: ``worker_init()`` once per process, then ``fn(task)``."""
+    key = f"{getattr(worker_init, '__module__', '')}.{getattr(worker_init, '__qualname__', '')}"
+    if key not in _WORKER_READY:
+        worker_init()
+        _WORKER_READY.add(key)
+    return fn(task)
+
+
+def import_ray(*, local: bool) -> Any:
+    """Import ray (a private local instance: bound to loopback, no usage statistics).
+
+    Raises:
+        BackendError: ray is not installed.
+    """
+    if local and "ray" not in sys.modules:
+        for key, value in _LOCAL_RAY_ENV.items():
+            os.environ.setdefault(key, value)
+    try:
+        import ray
+    except ImportError as exc:
+        raise BackendError(f"--backend ray needs Ray ({exc}); install the extra: "
+                           "pip install 'scn-mujoco[ray]'") from None
+    if local:
+        # ray read the switch at its import; an earlier import (before this module set it) is
+        # switched here so that the private instance still binds to the loopback address only.
+        from ray._private import ray_constants
+
+        ray_constants.ENABLE_RAY_CLUSTER = False
+    return ray
+
+
+class RayBackend(Backend):
+    """Ray tasks on a private local instance or on a running cluster (see the module doc)."""
+
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, address: str | None = None, *,
+                 max_retries: int = DEFAULT_MAX_RETRIES,
+                 worker_init: Callable[[], None] | None = None) -> None:
+        self.address = address
+        self.max_retries = max_retries
+        self.worker_init = worker_init or _noop
+        self._ray = import_ray(local=address is None)
+        self._owns = False
+        if not self._ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                                      "logging_level": logging.WARNING}
+            if address is None:
+                kwargs["num_cpus"] = workers if workers is not None else (os.cpu_count() or 1)
+            try:
+                self._ray.init(address=address, **kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                where = f"at {address}" if address else "locally"
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                raise BackendError(f"cannot start or reach Ray {where}: {first}") from None
+            self._owns = True
+        self._remote = self._ray.remote(num_cpus=1, max_retries=max_retries,
+                                        retry_exceptions=False)(_ray_call)
+
+    @property
+    def cpus(self) -> int:
+        """CPUs the Ray cluster offers (>= 1)."""
+        return max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+
+    def run(self, fn: Callable[[T], R], tasks: Sequence[T], *, ordered: bool = True
+            ) -> Iterator[R]:
+        ray = self._ray
+        tasks = list(tasks)
+        window = 2 * self.cpus
+        fn_ref = ray.put(fn)
+        init_ref = ray.put(self.worker_init)
+        pending: dict[Any, int] = {}
+        done: dict[int, Any] = {}
+        submitted = emitted = 0
+        try:
+            while emitted < len(tasks):
+                while submitted < len(tasks) and len(pending) < window:
+                    ref = self._remote.remote(fn_ref, init_ref, tasks[submitted])
+                    pending[ref] = submitted
+                    submitted += 1
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for ref in ready:
+                    index = pending.pop(ref)
+                    result = self._get(ref, index)
+                    if not ordered:
+                        emitted += 1
+                        yield result
+                    else:
+                        done[index] = result
+                while ordered and emitted in done:
+                    yield done.pop(emitted)
+                    emitted += 1
+        finally:
+            for ref in pending:  # an abandoned run (error, generator closed): stop its tasks
+                ray.cancel(ref, force=True)
+
+    def _get(self, ref: Any, index: int) -> Any:
+        ray = self._ray
+        try:
+            return ray.get(ref)
+        except ray.exceptions.RayTaskError as exc:
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, ScnError):
+                raise cause from None
+            raise BackendError(f"task {index} failed in a Ray worker: "
+                               f"{type(cause).__name__ if cause else 'error'}: {cause}") from None
+        except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                ray.exceptions.ObjectLostError) as exc:
+            first = str(exc).strip().splitlines()[0]
+            raise BackendError(f"task {index} lost after {self.max_retries} retries: "
+                               f"{first}") from None
+
+    def close(self) -> None:
+        if self._owns and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._owns = False
+
+
+def make_backend(spec: BackendSpec, worker_init: Callable[[], None] | None = None) -> Backend:
+    """The back end ``spec`` names (validated; a Ray instance starts here when needed).
+
+    Raises:
+        ConfigError: bad options. BackendError: Ray missing or unreachable.
+    """
+    spec.validate()
+    if spec.name == "ray":
+        return RayBackend(spec.workers, spec.ray_address, max_retries=spec.max_retries,
+                          worker_init=worker_init)
+    return LocalBackend(spec.resolved_workers(), worker_init)
+
+
+def add_backend_arguments(parser: Any, *, workers_help: str | None = None) -> None:
+    """Add ``--backend``, ``--ray-address`` (and ``--workers`` unless the parser has it)."""
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local process pool (default) or ray")
+    parser.add_argument("--ray-address", default=None,
+                        help="with --backend ray: a running cluster (auto, or HOST:PORT); "
+                             "default: start a private Ray instance on this machine")
+    if workers_help is not None:
+        parser.add_argument("--workers", type=int, default=None, help=workers_help)
+
+
+def spec_from_args(args: Any) -> BackendSpec:
+    """The :class:`BackendSpec` of parsed ``--backend``, ``--ray-address``, ``--workers``."""
+    return BackendSpec(name=getattr(args, "backend", "local") or "local",
+                       workers=getattr(args, "workers", None),
+                       ray_address=getattr(args, "ray_address", None))

@@ -1,0 +1,261 @@
+"""The Ray back end against the local one: same datasets, worker faults, driver faults.
+
+Every Ray instance here is private: started by the tests with 2 CPUs, bound to the loopback
+address only (checked below from the kernel's socket table), no dashboard, shut down at the end.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from scn_mujoco.backend import BackendError, BackendSpec, LocalBackend, import_ray
+from scn_mujoco.cli import main
+from scn_mujoco.errors import ScenarioError
+from scn_mujoco.training.generate import DatasetSpec, _run_task, generate_dataset, partial_path
+
+HAVE_RAY = importlib.util.find_spec("ray") is not None
+needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="ray is not installed (pip install "
+                               "'scn-mujoco[ray]'; scripts/setup.sh installs it)")
+ARRAYS = ("positions", "starts", "goals", "experiment_seed", "sf_params", "arrival_steps",
+          "lengths", "robot_contact_steps", "split", "label_tokens", "label_status", "done")
+SPEC = DatasetSpec("atrium", 3, 12, 5)  # 6 chunks of 2 experiments
+CHUNK = 2
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    with h5py.File(path, "r") as f:
+        return {k: f[k][()] for k in ARRAYS}
+
+
+def _assert_same(a: Path, b: Path) -> None:
+    x, y = _arrays(a), _arrays(b)
+    for k in ARRAYS:
+        np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+        assert x[k].dtype == y[k].dtype, k
+
+
+@pytest.fixture(scope="module")
+def local_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("local") / "atrium.h5"
+    r = generate_dataset(out, SPEC, workers=1, chunk_size=CHUNK, progress=False)
+    assert r.complete and r.experiments_written == 12
+    return out
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    """One private Ray instance (2 CPUs, loopback) for the module, started by the back end."""
+    if not HAVE_RAY:
+        pytest.skip("ray is not installed")
+    from scn_mujoco.backend import RayBackend
+
+    backend = RayBackend(workers=2)
+    assert backend._owns  # noqa: SLF001 - this test owns the instance and shuts it down
+    yield backend
+    backend.close()
+    import ray
+
+    assert not ray.is_initialized()
+
+
+def _ray_pids() -> dict[str, int]:
+    import ray
+
+    node = ray._private.worker._global_node  # noqa: SLF001 - the test inspects its own instance
+    return {name: procs[0].process.pid for name, procs in node.all_processes.items() if procs}
+
+
+def _children(ppid: int) -> list[tuple[int, str]]:
+    """(pid, process title) of the processes whose parent is ``ppid``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            title = (d / "cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == ppid:
+            out.append((int(d.name), title))
+    return out
+
+
+def _listening(pids: list[int]) -> list[str]:
+    """Local addresses (hex, as in /proc/net/tcp*) of the TCP sockets the pids listen on."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
+        except OSError:
+            continue
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            cols = line.split()
+            if cols[3] == "0A" and cols[9] in inodes:  # 0A = LISTEN
+                found.append(cols[1].split(":")[0])
+    return found
+
+
+@needs_ray
+def test_private_instance_listens_on_loopback_only(ray_instance):
+    import ray
+
+    assert ray._private.worker._global_node.node_ip_address == "127.0.0.1"  # noqa: SLF001
+    assert list(ray_instance.run(int, ["1", "2"])) == [1, 2]  # workers are up
+    pids = list(_ray_pids().values())
+    pids += [pid for pid, _ in _children(_ray_pids()["raylet"])]
+    addresses = _listening(pids + [os.getpid()])
+    assert addresses, "no listening Ray socket found"
+    loopback = {"0100007F", "0000000000000000FFFF00000100007F", "00000000000000000000000001000000"}
+    assert set(addresses) <= loopback, addresses
+    assert ray.cluster_resources()["CPU"] == 2
+
+
+@needs_ray
+def test_six_chunk_dataset_via_ray_equals_local(ray_instance, local_dataset: Path,
+                                                tmp_path: Path):
+    seen: list[int] = []
+    out = tmp_path / "ray.h5"
+    r = generate_dataset(out, SPEC, workers=2, chunk_size=CHUNK, progress=False,
+                         backend=BackendSpec("ray"), on_chunk=lambda c: seen.append(c.start))
+    assert r.complete and seen == [0, 2, 4, 6, 8, 10]
+    _assert_same(local_dataset, out)
+
+
+@needs_ray
+def test_cli_generate_with_ray_equals_local(ray_instance, local_dataset: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture):
+    out = tmp_path / "cli.h5"
+    code = main(["dataset", "generate", "--arena", "atrium", "--agents", "3", "--experiments",
+                 "12", "--seed", "5", "--chunk-size", str(CHUNK), "--out", str(out),
+                 "--backend", "ray", "--no-progress"])
+    assert code == 0 and "complete" in capsys.readouterr().out
+    _assert_same(local_dataset, out)
+
+
+@needs_ray
+def test_killed_worker_is_retried_without_duplicates(ray_instance, local_dataset: Path,
+                                                     tmp_path: Path):
+    raylet = _ray_pids()["raylet"]
+    killed: list[int] = []
+    seen: list[int] = []
+
+    def on_chunk(c) -> None:
+        seen.append(c.start)
+        if killed:
+            return
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:  # a worker in the middle of a chunk
+            busy = [pid for pid, title in _children(raylet) if title == "ray::_ray_call"]
+            if busy:
+                os.kill(busy[0], signal.SIGKILL)
+                killed.append(busy[0])
+                return
+            time.sleep(0.002)
+
+    out = tmp_path / "killed.h5"
+    r = generate_dataset(out, SPEC, workers=2, chunk_size=CHUNK, progress=False,
+                         backend=BackendSpec("ray"), on_chunk=on_chunk)
+    assert killed, "no Ray worker was busy after the first chunk"
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed[0], 0)  # it is gone
+    assert r.complete and seen == [0, 2, 4, 6, 8, 10]  # every chunk once, in order
+    _assert_same(local_dataset, out)
+
+
+_KILL_DRIVER = """
+import os, signal, sys
+import scn_mujoco.training.generate as g
+from scn_mujoco.backend import BackendSpec
+real = g._write_chunk
+def write(f, r):
+    real(f, r)
+    if r.start == 4:  # three chunks written, others in flight on Ray: the driver dies
+        os.kill(os.getpid(), signal.SIGKILL)
+g._write_chunk = write
+g.generate_dataset(sys.argv[1], g.DatasetSpec("atrium", 3, 12, 5), workers=2, chunk_size=2,
+                   progress=False, backend=BackendSpec("ray", ray_address=sys.argv[2]))
+"""
+
+
+@needs_ray
+def test_killed_driver_resumes_to_the_same_dataset(ray_instance, local_dataset: Path,
+                                                   tmp_path: Path):
+    import ray
+
+    out = tmp_path / "driver.h5"
+    address = ray.get_runtime_context().gcs_address  # the test's own loopback instance
+    proc = subprocess.run([sys.executable, "-c", _KILL_DRIVER, str(out), address],
+                          capture_output=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
+    with h5py.File(partial_path(out), "r") as f:
+        assert f["done"][()].tolist() == [True] * 6 + [False] * 6
+    seen: list[int] = []
+    r = generate_dataset(out, SPEC, workers=2, resume=True, progress=False,
+                         backend=BackendSpec("ray"), on_chunk=lambda c: seen.append(c.start))
+    assert r.complete and seen == [6, 8, 10]
+    _assert_same(local_dataset, out)
+
+
+@needs_ray
+def test_task_errors_keep_their_type(ray_instance):
+    bad = DatasetSpec("atrium", 40, 2, 0)  # more agents than the atrium can place
+    with pytest.raises(ScenarioError):
+        list(ray_instance.run(_run_task, [(bad, 0, 1)]))
+    with pytest.raises(ScenarioError):
+        list(LocalBackend(1).run(_run_task, [(bad, 0, 1)]))
+
+
+@needs_ray
+def test_unordered_results_are_all_there(ray_instance):
+    got = list(ray_instance.run(abs, list(range(-20, 0)), ordered=False))
+    assert sorted(got) == list(range(1, 21))
+
+
+def test_bad_backend_options_are_one_line_exit_2(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture):
+    out = tmp_path / "x.h5"
+    code = main(["dataset", "generate", "--arena", "atrium", "--agents", "3", "--experiments",
+                 "4", "--out", str(out), "--ray-address", "auto", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--ray-address needs --backend ray" in err
+    assert not out.exists() and not partial_path(out).exists()
+
+
+def test_ray_missing_is_one_line_exit_2(tmp_path: Path):
+    out = tmp_path / "x.h5"
+    code = ("import sys; sys.modules['ray'] = None\n"
+            "from scn_mujoco.cli import main\n"
+            f"sys.exit(main(['dataset', 'generate', '--arena', 'atrium', '--agents', '3',"
+            f" '--experiments', '4', '--out', {str(out)!r}, '--backend', 'ray']))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=REPO)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "scn-mujoco[ray]" in proc.stderr
+    assert not out.exists() and not partial_path(out).exists()
+
+
+def test_backend_spec_validation():
+    for bad in (BackendSpec("dask"), BackendSpec("local", workers=0),
+                BackendSpec("ray", ray_address=" "), BackendSpec("local", ray_address="auto")):
+        with pytest.raises(ValueError):
+            bad.validate()
+    if not HAVE_RAY:
+        with pytest.raises(BackendError, match="scn-mujoco\\[ray\\]"):
+            import_ray(local=True)
