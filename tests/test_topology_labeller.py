@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -16,7 +22,9 @@ from scn_mujoco.topology import (
     braid_crossings,
     braid_from_positions,
     label_windows,
+    to_agent_frame,
 )
+from scn_mujoco.topology.labeller import label_agent_frame_windows
 
 
 def reference(windows: np.ndarray, K: int, angle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -159,3 +167,77 @@ def test_edge_shapes_and_errors() -> None:
 )
 def test_agrees_on_hypothesis_windows(windows: np.ndarray, K: int, angle: float) -> None:
     assert_agrees(windows, K, angle, chunk=3)
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_agent_frame_windows_equal_label_windows_of_to_agent_frame(n: int) -> None:
+    rng = np.random.default_rng(20 + n)
+    n_exp, t_max, T_h, K, t_first = 12, 30, 6, 3, 2
+    pos = random_walks(rng, n_exp, t_max, n)
+    pos[3, 5:9, 0] = pos[3, 5:9, 1]  # coincident agents: dropped windows in every frame
+    starts = rng.uniform(-2, 2, size=(n_exp, n, 2))
+    goals = rng.uniform(-2, 2, size=(n_exp, n, 2))
+    t_last = rng.integers(t_first - 1, t_max - T_h, size=n_exp)  # one experiment may have none
+    t_last[0] = t_first - 1
+    tokens = np.zeros((n_exp, n, t_max, K), dtype=np.int8)
+    status = np.zeros((n_exp, n, t_max), dtype=np.int8)
+    label_agent_frame_windows(pos, starts, goals, t_first, t_last, T_h, K, tokens, status)
+    want_tok = np.zeros_like(tokens)
+    want_st = np.zeros_like(status)
+    for e in range(n_exp):
+        for i in range(n):
+            ts = np.arange(t_first, t_last[e] + 1)
+            if ts.size == 0:
+                continue
+            win = pos[e, ts[:, None] + np.arange(T_h + 1)]
+            tok, valid = label_windows(to_agent_frame(win, starts[e, i], goals[e, i]), K)
+            want_tok[e, i, ts] = tok
+            want_st[e, i, ts] = np.where(valid, 1, 2)
+    np.testing.assert_array_equal(tokens, want_tok)
+    np.testing.assert_array_equal(status, want_st)
+    assert (status == 2).any() and (status == 1).sum() > 100 and tokens.any()
+    with pytest.raises(ConfigError):
+        label_agent_frame_windows(pos, starts, goals, t_first, t_last + T_h, T_h, K, tokens,
+                                  status)
+
+
+_CACHE_PROBE = """
+import numpy as np
+from scn_mujoco.topology import _kernel, label_windows
+w = np.random.default_rng(0).normal(size=(50, 6, 3, 2))
+tok, valid = label_windows(w, 2)
+hits = sum(_kernel.label_projected.stats.cache_hits.values())
+print(int(valid.sum()), int(np.abs(tok).sum()), hits)
+"""
+
+
+def _probe(root: Path, env: dict[str, str]) -> tuple[int, int, int]:
+    out = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, cwd=root, check=True,
+                         capture_output=True, text=True).stdout.split()
+    return tuple(int(v) for v in out)  # type: ignore[return-value]
+
+
+def test_kernel_cache_in_a_fresh_copy_and_without_any_writable_cache(tmp_path: Path) -> None:
+    """A fresh install compiles once and then loads its on-disk cache; with no writable cache
+    location at all (in-tree, NUMBA_CACHE_DIR, user cache) the kernels still compile and run."""
+    import scn_mujoco
+
+    w = np.random.default_rng(0).normal(size=(50, 6, 3, 2))
+    tok, valid = label_windows(w, 2)
+    want = (int(valid.sum()), int(np.abs(tok).sum()))
+    src = Path(scn_mujoco.__file__).parent
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for name, cache_blocked in (("fresh", False), ("read-only", True)):
+        root = tmp_path / name
+        shutil.copytree(src, root / "scn_mujoco", ignore=shutil.ignore_patterns("__pycache__"))
+        env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+        env["PYTHONPATH"] = str(root)
+        env["XDG_CACHE_HOME"] = str(blocked / "xdg")  # user-wide cache: not creatable
+        if cache_blocked:
+            (root / "scn_mujoco" / "topology" / "__pycache__").write_text("")  # not a folder
+            env["NUMBA_CACHE_DIR"] = str(blocked / "numba")
+        assert _probe(root, env) == (*want, 0)  # compiled
+        if not cache_blocked:
+            hits = _probe(root, env)
+            assert hits[:2] == want and hits[2] > 0  # loaded from the on-disk cache

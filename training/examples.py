@@ -7,7 +7,8 @@ For experiment e, agent i and time step T (``positions[T]`` is the state after T
 * action a_T^i: agent i's own positions at samples ``T + 1 .. T + T_f`` in F_i;
 * label: the first K generators (0-padded) of the braid word of the x-projection in F_i of all
   agents over samples ``T .. T + T_h`` (the horizon (T, T + T_h], plus sample T so a crossing in
-  the first interval is seen), from :func:`scn_mujoco.topology.label_windows`.
+  the first interval is seen), from :func:`scn_mujoco.topology.label_windows` (computed in
+  place by its agent-frame variant, without building the windows).
 
 Window range (chosen here): T runs from ``T_p - 1`` (the first full context) to the last T with
 ``T + T_h <= length`` (the experiment's number of control steps), so every label horizon lies in
@@ -25,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
-from scn_mujoco.topology import label_windows, to_agent_frame
+from scn_mujoco.topology import to_agent_frame
+from scn_mujoco.topology.labeller import label_agent_frame_windows
 
 from .features import build_inputs
 
@@ -33,10 +35,6 @@ from .features import build_inputs
 STATUS_NONE = 0
 STATUS_VALID = 1
 STATUS_DROPPED = 2
-
-#: Label windows processed per block (bounds the (M, T_h + 1, n, 2) intermediate).
-_LABEL_BLOCK = 32768
-
 
 def window_mask(lengths: np.ndarray, t_max: int, T_p: int, T_h: int) -> np.ndarray:
     """Which times T start a window: (E, t_max) bool, ``T_p - 1 <= T`` and ``T + T_h <= length``.
@@ -79,18 +77,13 @@ def label_experiments(
     n_exp, t_max, n, _ = pos.shape
     tokens = np.zeros((n_exp, n, t_max, K), dtype=np.int8)
     status = np.zeros((n_exp, n, t_max), dtype=np.int8)
-    e_w, t_w = np.nonzero(window_mask(lengths, t_max, T_p, T_h))
-    e_w = np.repeat(e_w, n)  # one window per agent frame
-    t_w = np.repeat(t_w, n)
-    i_w = np.tile(np.arange(n), e_w.size // n if n else 0)
-    offsets = np.arange(T_h + 1)
-    for b0 in range(0, e_w.size, _LABEL_BLOCK):
-        e, i, t = (a[b0 : b0 + _LABEL_BLOCK] for a in (e_w, i_w, t_w))
-        win = pos[e[:, None], t[:, None] + offsets]  # (M, T_h + 1, n, 2)
-        local = to_agent_frame(win, starts[e, i][:, None, None, :], goals[e, i][:, None, None, :])
-        tok, valid = label_windows(local, K)
-        tokens[e, i, t] = tok
-        status[e, i, t] = np.where(valid, STATUS_VALID, STATUS_DROPPED)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    if lengths.shape != (n_exp,):
+        raise ConfigError(f"lengths must have shape ({n_exp},), got {lengths.shape}")
+    # The windows of window_mask: T = T_p - 1 .. length - T_h (and T + T_h < t_max).
+    t_last = np.minimum(lengths - T_h, t_max - 1 - T_h)
+    label_agent_frame_windows(pos, starts, goals, T_p - 1, t_last, T_h, K, tokens, status,
+                              (STATUS_VALID, STATUS_DROPPED))
     return tokens, status
 
 

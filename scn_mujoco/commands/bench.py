@@ -34,6 +34,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="seeded 1 SCN + (n-1) SF atrium scenarios per agent count (default 20)")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_bench_planner)
+    from scn_mujoco.commands import bench_labeller
+
+    bench_labeller.add_parser(bsub)
 
 
 def _bench_planner(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""Batch braid labels: the first K generators of many short windows, vectorised with numpy.
+"""Batch braid labels: the first K generators of many short windows, by a compiled kernel.
 
 The result agrees exactly with :func:`scn_mujoco.topology.braid_from_positions` (same projection,
 interpolation formulas, tolerances and ordering of simultaneous crossings): for every window
@@ -7,11 +7,11 @@ raise (coincident projection, non-commuting simultaneous crossings, non-adjacent
 window holds non-finite values; otherwise ``tokens[i]`` is the first K generators of its word,
 0-padded.
 
-Method. For a valid window the strand order at sample t is the order of x' at sample t, so every
-sample interval can be processed on its own, starting from the ranks of x' at its first sample.
-Only two kinds of intervals need work: those holding one of the first K crossings (tokens), and
-those holding two or more crossings (simultaneity and adjacency checks). An interval with a single
-crossing always swaps two adjacent strands.
+Method: a compiled single pass over each window (:mod:`._kernel`): sample by sample, the
+coincidence check and the sign changes of every pair, and the crossings of each interval replayed
+on the current strand positions as ``braid_crossings`` does. The agent-frame variant
+:func:`label_agent_frame_windows` labels every (experiment, agent, T) window of a block of
+recorded experiments without building the windows.
 """
 
 from __future__ import annotations
@@ -21,15 +21,9 @@ from typing import NamedTuple
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
-from scn_mujoco.topology._crossings import (
-    COINCIDENCE_TOL,
-    SIMULTANEITY_TOL,
-    pair_indices,
-    project,
-)
 
-#: Windows processed per chunk (keeps the (pairs, chunk, T) intermediates cache-sized).
-CHUNK = 2048
+#: Windows per kernel call (performance only; the kernel itself holds one window at a time).
+CHUNK = 65536
 
 
 class LabelResult(NamedTuple):
@@ -37,163 +31,6 @@ class LabelResult(NamedTuple):
 
     tokens: np.ndarray  #: (N, K) int8 signed tokens: 0 = e / padding, +k, -k.
     valid: np.ndarray  #: (N,) bool: the window's braid is well defined; invalid rows are all 0.
-
-
-def _rank_in_interval(iid: np.ndarray, frac: np.ndarray, max_per: int) -> np.ndarray:
-    """Stable rank of each crossing by fraction within its interval ((M,) int64).
-
-    ``iid`` is sorted; ties in ``frac`` keep the input (pair) order, as a stable sort would.
-    """
-    rank = np.zeros(iid.size, dtype=np.int64)
-    for off in range(1, max_per):
-        same = iid[off:] == iid[:-off]
-        if not same.any():
-            break
-        later_first = same & (frac[off:] < frac[:-off])  # the later-listed crossing comes first
-        rank[:-off] += later_first
-        rank[off:] += same & ~later_first
-    return rank
-
-
-def _segment_start(keys: np.ndarray) -> np.ndarray:
-    """For each element of sorted ``keys`` (M,), the index of the first element with its key."""
-    flag = np.ones(keys.size, dtype=bool)
-    np.not_equal(keys[1:], keys[:-1], out=flag[1:])
-    return np.maximum.accumulate(np.where(flag, np.arange(keys.size), 0))
-
-
-def _validity(w: np.ndarray, d: np.ndarray, min_abs: float) -> np.ndarray:
-    """(C,) bool: finite window without coincident projections.
-
-    ``min_abs`` is min |d| over the chunk (NaN if any d is NaN): the fast path when all is fine.
-    """
-    if np.isfinite(np.sum(w)):
-        finite = np.ones(w.shape[0], dtype=bool)
-    else:
-        finite = np.isfinite(w).all(axis=(1, 2, 3))
-    if min_abs >= COINCIDENCE_TOL:
-        return finite
-    return finite & (np.abs(d) >= COINCIDENCE_TOL).all(axis=(0, 2))
-
-
-def _multi(
-    iid: np.ndarray, frac: np.ndarray, left: np.ndarray, right: np.ndarray, flat: np.ndarray, n: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Order, replay and group the crossings of intervals holding several crossings.
-
-    Args: (M,) crossings sorted by (interval, pair), ``flat`` (I * n,) agent positions at each
-    interval's start (updated in place).
-
-    Returns:
-        ``order`` (M,) permutation sorting the crossings by fraction within intervals,
-        ``k`` (M,) 1-based positions (in sorted order), ``bad`` (M,) bool (non-adjacent or
-        sharing a strand with a simultaneous crossing), ``regroup`` (M,) permutation that emits
-        each simultaneous group in increasing k.
-    """
-    m = iid.size
-    rank = _rank_in_interval(iid, frac, n * (n - 1) // 2)
-    istart = _segment_start(iid)
-    order = np.empty(m, dtype=np.int64)
-    order[istart + rank] = np.arange(m)
-    iid, frac, left, right = iid[order], frac[order], left[order], right[order]
-    rank = np.arange(m) - istart
-    k = np.empty(m, dtype=np.int64)
-    bad = np.zeros(m, dtype=bool)
-    for r in range(int(rank.max(initial=-1)) + 1):
-        ids = np.flatnonzero(rank == r)
-        il = iid[ids] * n + left[ids]
-        ir = iid[ids] * n + right[ids]
-        pl, pr = flat[il], flat[ir]
-        bad[ids] = pr != pl + 1
-        k[ids] = pl + 1
-        flat[il], flat[ir] = pr, pl
-    # Simultaneous groups: strands must be disjoint; emitted in increasing position k.
-    start = np.ones(m, dtype=bool)
-    start[1:] = (iid[1:] != iid[:-1]) | ~(frac[1:] - frac[:-1] < SIMULTANEITY_TOL)
-    gid = np.cumsum(start) - 1
-    keys = np.concatenate([gid * n + left, gid * n + right])
-    srt = np.argsort(keys, kind="stable")
-    dup = np.flatnonzero(keys[srt][1:] == keys[srt][:-1])
-    bad[srt[dup + 1] % m] = True
-    regroup = np.lexsort((k, gid))
-    return order, k, bad, regroup
-
-
-def _label_chunk(w: np.ndarray, angle: float, K: int) -> tuple[np.ndarray, np.ndarray]:
-    """Tokens (C, K) int8 and validity (C,) of a chunk of windows (C, T, n, 2)."""
-    n_win, n_t, n, _ = w.shape
-    a_of, b_of = pair_indices(n)
-    n_pairs = a_of.size
-    if angle == 0.0:  # y is read straight from w
-        x = w[..., 0]
-        yflat, ystride, yoff = w.reshape(-1), 2, 1
-    else:
-        x, y = project(w, angle)
-        yflat, ystride, yoff = y.reshape(-1), 1, 0
-    d = np.empty((n_pairs, n_win, n_t))  # x'_a - x'_b, same arithmetic as braid_from_positions
-    mins = [np.inf]  # min |d| per pair, taken while d[p] is in cache (NaN propagates)
-    for p in range(n_pairs):
-        np.subtract(x[:, :, a_of[p]], x[:, :, b_of[p]], out=d[p])
-        mins.append(np.abs(d[p]).min())
-    valid = _validity(w, d, float(np.min(mins)))
-    if n_pairs == 0 or n_t == 1:
-        return np.zeros((n_win, K), dtype=np.int8), valid
-    neg = d < 0
-    nf = neg.reshape(-1)
-    flip = np.zeros(nf.size, dtype=bool)  # flip[p, c, t]: sign change between t and t + 1
-    np.not_equal(nf[1:], nf[:-1], out=flip[:-1])  # (t = T-1 entries are junk, never read)
-    flip = flip.reshape(n_pairs, n_win * n_t)
-    cnt = flip.sum(axis=0, dtype=np.int8 if n_pairs < 128 else np.int32)
-    cnt = np.ascontiguousarray(cnt.reshape(n_win, n_t)[:, :-1]).reshape(-1)  # (C * (T-1),)
-    nz = np.flatnonzero(cnt)  # intervals with crossings, in (window, t) order
-    c_nz = cnt[nz].astype(np.int64)
-    w_nz = nz // max(n_t - 1, 1)
-    before = np.cumsum(c_nz) - c_nz  # crossings in earlier intervals (of any window) ...
-    before -= before[_segment_start(w_nz)]  # ... of this window
-    i_flat = nz[((before < K) | (c_nz > 1)) & valid[w_nz]]  # the I intervals that need work
-    w_i, t_i = np.divmod(i_flat, max(n_t - 1, 1))
-    s_flat = w_i * n_t + t_i  # flat (window, sample) index of each interval's first sample
-    # Position of each agent at the interval's first sample = number of agents with smaller x'.
-    neg_i = np.take(neg.reshape(n_pairs, -1), s_flat, axis=1)  # (P, I)
-    pos_t = np.zeros((n, i_flat.size), dtype=np.int64)
-    for p in range(n_pairs):
-        pos_t[b_of[p]] += neg_i[p]
-        pos_t[a_of[p]] += ~neg_i[p]
-    flat = np.ascontiguousarray(pos_t.T).reshape(-1)  # (I * n,)
-    rows = np.ascontiguousarray(np.take(flip, s_flat, axis=1).T)  # (I, P)
-    iid, pair = np.divmod(np.flatnonzero(rows), n_pairs)  # crossings, by (interval, pair)
-    s_c = s_flat[iid]
-    f0 = pair * (n_win * n_t) + s_c
-    d0 = np.take(d.reshape(-1), f0)
-    frac = d0 / (d0 - np.take(d.reshape(-1), f0 + 1))
-    a = a_of[pair]
-    b = b_of[pair]
-    base = s_c * (n * ystride) + yoff
-    step = n * ystride  # from sample t to t + 1
-    fa = base + a * ystride
-    fb = base + b * ystride
-    ya0, ya1, yb0, yb1 = np.take(yflat, [fa, fa + step, fb, fb + step])
-    dy = (ya0 + frac * (ya1 - ya0)) - (yb0 + frac * (yb1 - yb0))
-    a_left = d0 < 0
-    left = np.where(a_left, a, b)
-    right = (a + b) - left
-    tok = np.where(np.where(a_left, dy, -dy) > 0, 1, -1)  # +1: the left agent has larger y'
-    multi = np.bincount(iid, minlength=i_flat.size)[iid] > 1
-    one = np.flatnonzero(~multi)  # single-crossing intervals: always adjacent strands
-    tok[one] *= np.take(flat, iid[one] * n + left[one]) + 1
-    sub = np.flatnonzero(multi)
-    if sub.size:
-        order, k, bad, regroup = _multi(iid[sub], frac[sub], left[sub], right[sub], flat, n)
-        valid[w_i[iid[sub[bad]]]] = False
-        tok[sub] = (tok[sub][order] * k)[regroup]
-    # Head intervals come first in each window and hold all its first K crossings, so a
-    # crossing's rank in the window is its offset from the window's first listed crossing.
-    win = w_i[iid]
-    out_rank = np.arange(win.size) - _segment_start(win)
-    sel = (out_rank < K) & valid[win]
-    tokens = np.zeros((n_win, K), dtype=np.int8)
-    tokens[win[sel], out_rank[sel]] = tok[sel]
-    return tokens, valid
 
 
 def label_windows(
@@ -221,10 +58,71 @@ def label_windows(
     n_win, _, n, _ = w.shape
     if n > 128:
         raise ConfigError(f"int8 tokens support at most 128 agents, got {n}")
+    from scn_mujoco.topology import _kernel  # numba: imported (and compiled) on first use
+
+    w = np.ascontiguousarray(w)
+    angle = float(angle)
+    c, s = float(np.cos(angle)), float(np.sin(angle))
     tokens = np.zeros((n_win, K), dtype=np.int8)
     valid = np.empty(n_win, dtype=bool)
-    with np.errstate(all="ignore"):
-        for c0 in range(0, n_win, chunk):
-            c1 = min(c0 + chunk, n_win)
-            tokens[c0:c1], valid[c0:c1] = _label_chunk(w[c0:c1], float(angle), K)
+    for c0 in range(0, n_win, chunk):
+        c1 = min(c0 + chunk, n_win)
+        _kernel.label_projected(w[c0:c1], c, s, angle != 0.0, K, tokens[c0:c1], valid[c0:c1])
     return LabelResult(tokens, valid)
+
+
+def label_agent_frame_windows(
+    positions: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    t_first: int,
+    t_last: np.ndarray,
+    T_h: int,
+    K: int,
+    tokens: np.ndarray,
+    status: np.ndarray,
+    codes: tuple[int, int] = (1, 2),
+) -> None:
+    """Label every (experiment e, agent i, T) window in agent i's frame F_i, into given arrays.
+
+    Equal to ``label_windows(to_agent_frame(positions[e, T : T + T_h + 1], starts[e, i],
+    goals[e, i]), K)`` for each window (same arithmetic), without building the windows.
+
+    Args:
+        positions: (E, t_max, n, 2) world positions [m].
+        starts, goals: (E, n, 2) define the frames F_i [m].
+        t_first: first window time T (the same for every experiment).
+        t_last: (E,) last window time of each experiment (none where below ``t_first``);
+            ``t_last[e] + T_h < t_max``.
+        T_h: horizon [steps]: a window holds samples T .. T + T_h.
+        K: tokens kept per window.
+        tokens: (E, n, t_max, K) int8 output, zero outside windows (not touched there).
+        status: (E, n, t_max) int8 output: ``codes[0]`` at valid windows, ``codes[1]`` at
+            dropped ones, untouched elsewhere.
+
+    Raises:
+        ConfigError: bad shapes, a window past ``t_max``, or start == goal.
+    """
+    from scn_mujoco.topology import _kernel
+    from scn_mujoco.topology.frames import _axes
+
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    if pos.ndim != 4 or pos.shape[3] != 2:
+        raise ConfigError(f"positions must have shape (E, t_max, n, 2), got {pos.shape}")
+    n_exp, t_max, n, _ = pos.shape
+    t_last = np.ascontiguousarray(t_last, dtype=np.int64)
+    if (t_last.shape != (n_exp,) or tokens.shape != (n_exp, n, t_max, K)
+            or status.shape != (n_exp, n, t_max) or tokens.dtype != np.int8
+            or status.dtype != np.int8 or not (tokens.flags.c_contiguous
+                                               and status.flags.c_contiguous)):
+        raise ConfigError("t_last, tokens or status do not match positions (see docstring)")
+    if n_exp and int(t_last.max()) + T_h >= t_max or t_first < 0 or T_h < 0 or K < 0:
+        raise ConfigError(f"windows must lie in 0..t_max-1 = {t_max - 1}")
+    s, u = _axes(starts, goals)
+    if s.shape != (n_exp, n, 2):
+        raise ConfigError(f"starts and goals must have shape {(n_exp, n, 2)}, got {s.shape}")
+    _kernel.label_agent_frames(
+        pos, np.ascontiguousarray(s), np.ascontiguousarray(u[..., 0]),
+        np.ascontiguousarray(u[..., 1]), int(t_first), t_last, int(T_h), int(K), tokens, status,
+        int(codes[0]), int(codes[1]),
+    )
