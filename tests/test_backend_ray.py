@@ -7,6 +7,7 @@ address only (checked below from the kernel's socket table), no dashboard, shut 
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import subprocess
@@ -17,11 +18,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import torch
 
 from scn_mujoco.backend import BackendError, BackendSpec, LocalBackend, import_ray
 from scn_mujoco.cli import main
 from scn_mujoco.errors import ScenarioError
+from scn_mujoco.training.checkpoint import save_checkpoint
 from scn_mujoco.training.generate import DatasetSpec, _run_task, generate_dataset, partial_path
+from scn_mujoco.training.model import ModelConfig, TopologyPredictor
 
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="ray is not installed (pip install "
@@ -259,3 +263,40 @@ def test_backend_spec_validation():
     if not HAVE_RAY:
         with pytest.raises(BackendError, match="scn-mujoco\\[ray\\]"):
             import_ray(local=True)
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Tiny random SCN and evaluation models for n = 2, 3."""
+    folder = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    for n in (2, 3):
+        for action in (True, False):
+            model = TopologyPredictor(ModelConfig(n=n, with_action=action, hidden=8))
+            kind = "action" if action else "context"
+            save_checkpoint(folder / f"scn_n{n}_{kind}.safetensors", model)
+    return folder
+
+
+def _evaluate(out: Path, checkpoints: Path, *extra: str) -> dict:
+    assert main(["evaluate", "--agents", "3", "--scenarios", "4", "--seed", "9", "--max-steps",
+                 "50", "--checkpoint-dir", str(checkpoints), "--quiet", "--out", str(out),
+                 *extra]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+@needs_ray
+def test_four_scenario_evaluate_via_ray_equals_local(ray_instance, checkpoints: Path,
+                                                     tmp_path: Path):
+    local = _evaluate(tmp_path / "local", checkpoints, "--workers", "1")
+    remote = _evaluate(tmp_path / "ray", checkpoints, "--workers", "2", "--backend", "ray")
+    assert local == remote  # every number, test and claim of the report
+    assert local["agents"]["3"]["scenarios"] == 4
+    for s in range(4):
+        name = Path("runs") / "n3" / f"scenario_{s:03d}.npz"
+        with np.load(tmp_path / "local" / name) as a, np.load(tmp_path / "ray" / name) as b:
+            assert sorted(a.files) == sorted(b.files)
+            for k in a.files:
+                if k != "wall_time_s":  # the only field that is not a result
+                    np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}: {k}")
+    assert not list((tmp_path / "ray").rglob("*.tmp.npz"))

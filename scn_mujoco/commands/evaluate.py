@@ -13,6 +13,7 @@ import argparse
 import os
 from pathlib import Path
 
+from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.constants import DT, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 
@@ -37,6 +38,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"time limit in control steps of {DT} s"
                         f" (default {round(TIME_LIMIT / DT)} = {TIME_LIMIT:.0f} s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_backend_arguments(p)
     p.set_defaults(func=handle)
 
 
@@ -63,8 +65,10 @@ def handle(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers <= 0:
         raise ConfigError(f"--workers must be positive, got {workers}")
+    backend = spec_from_args(args)
+    backend.preflight()
     out = Path(args.out)
-    report = run_study(cfg, out, workers=workers, progress=not args.quiet)
+    report = run_study(cfg, out, workers=workers, progress=not args.quiet, backend=backend)
     run = report["run"]
     print(f"{run['simulated']} scenarios simulated, {run['done_before']} done before"
           f" ({run['wall_time_s']:.1f} s)")

@@ -50,7 +50,8 @@ def make_report(cfg: StudyConfig, out: Path, record: dict[str, Any]) -> dict[str
 
 
 def run_study(
-    cfg: StudyConfig, out: str | Path, *, workers: int = 1, progress: bool = True
+    cfg: StudyConfig, out: str | Path, *, workers: int = 1, progress: bool = True,
+    backend: Any = None,
 ) -> dict[str, Any]:
     """Run (or resume) the study into ``out`` and write its report.
 
@@ -59,6 +60,7 @@ def run_study(
         out: output folder (created; an existing one must hold the same study).
         workers: simulation processes (1 = in this process).
         progress: tqdm bar on stderr.
+        backend: :class:`~scn_mujoco.backend.BackendSpec` of the simulations (None: local).
 
     Returns:
         The report (report.json's content) with ``"run"`` added: counts of scenarios done before
@@ -72,6 +74,6 @@ def run_study(
     checkpoints = check_checkpoints(cfg)
     record = config_record(cfg, checkpoints)
     prepare_out_dir(out, record)
-    run = run_tasks(study_tasks(cfg, out), workers, progress=progress)
+    run = run_tasks(study_tasks(cfg, out), workers, progress=progress, backend=backend)
     report = make_report(cfg, out, record)
     return {**report, "run": run}

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import os
 import sys
 import time
 import zipfile
@@ -140,6 +141,26 @@ def run_task(task: ScenarioTask) -> tuple[ScenarioTask, float]:
     return task, wall
 
 
+def run_task_bytes(task: ScenarioTask) -> tuple[ScenarioTask, float, bytes]:
+    """:func:`run_task` into a temporary folder of the worker; returns the file's bytes.
+
+    The driver writes them to ``task.path`` (so workers on other machines need no shared
+    file system, and the file is byte for byte the one :func:`run_task` writes).
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="scn-study-") as tmp:
+        local = dataclasses.replace(task, path=str(Path(tmp) / Path(task.path).name))
+        _, wall = run_task(local)
+        return task, wall, Path(local.path).read_bytes()
+
+
+def _write_bytes_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name[: -len(".npz")] + ".tmp.npz")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
 def load_result(path: Path) -> dict[str, Trajectory]:
     """The simulated trajectories of one result file plus the derived ``playback``.
 
@@ -169,7 +190,16 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
-def _results(tasks: list[ScenarioTask], workers: int) -> Iterator[tuple[ScenarioTask, float]]:
+def _results(tasks: list[ScenarioTask], workers: int, backend: Any = None
+             ) -> Iterator[tuple[ScenarioTask, float]]:
+    if tasks and backend is not None and backend.name != "local":  # scn_mujoco.backend
+        from scn_mujoco.backend import make_backend
+
+        with make_backend(dataclasses.replace(backend, workers=workers), _init_worker) as pool:
+            for task, wall, data in pool.run(run_task_bytes, tasks, ordered=False):
+                _write_bytes_atomic(Path(task.path), data)
+                yield task, wall
+        return
     if workers <= 1 or len(tasks) <= 1:
         import torch
 
@@ -186,13 +216,16 @@ def _results(tasks: list[ScenarioTask], workers: int) -> Iterator[tuple[Scenario
         yield from pool.imap_unordered(run_task, tasks)
 
 
-def run_tasks(tasks: list[ScenarioTask], workers: int, *, progress: bool = True) -> dict[str, Any]:
+def run_tasks(tasks: list[ScenarioTask], workers: int, *, progress: bool = True,
+              backend: Any = None) -> dict[str, Any]:
     """Run the tasks whose result file is missing; returns counts and timing.
 
     Args:
         tasks: every task of the study (done ones are skipped).
         workers: processes (1 = in this process).
         progress: show a tqdm bar on stderr.
+        backend: a :class:`~scn_mujoco.backend.BackendSpec`; ``ray`` runs the tasks as Ray
+            tasks (None or ``local``: the process pool).
 
     Returns:
         ``{"done_before": .., "simulated": .., "wall_time_s": ..}``.
@@ -207,7 +240,7 @@ def run_tasks(tasks: list[ScenarioTask], workers: int, *, progress: bool = True)
                desc="evaluate", file=sys.stderr, disable=not progress or not todo,
                dynamic_ncols=True)
     try:
-        for task, wall in _results(todo, workers):
+        for task, wall in _results(todo, workers, backend):
             bar.set_postfix_str(f"n={task.n} s={task.index} {wall:.1f}s", refresh=False)
             bar.update(1)
     finally:
