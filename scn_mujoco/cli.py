@@ -22,6 +22,7 @@ _COMMAND_MODULES = (
     "scn_mujoco.commands.demo",
     "scn_mujoco.training.cli",
     "scn_mujoco.commands.evaluate",
+    "scn_mujoco.commands.sweep",
     "scn_mujoco.commands.bench",
 )
 

@@ -1,0 +1,231 @@
+"""``scn-mujoco sweep``: suite parsing, dry run, a 2-cell sweep that runs and resumes."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from scn_mujoco.cli import main
+from scn_mujoco.errors import ConfigError
+from scn_mujoco.sweep import estimate, headline, parse_suite
+from scn_mujoco.training.checkpoint import save_checkpoint
+from scn_mujoco.training.model import ModelConfig, TopologyPredictor
+
+REPO = Path(__file__).resolve().parents[1]
+N = 3
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    for n in (N - 1, N):
+        for action in (True, False):
+            model = TopologyPredictor(ModelConfig(n=n, with_action=action, hidden=8))
+            kind = "action" if action else "context"
+            save_checkpoint(folder / f"scn_n{n}_{kind}.safetensors", model)
+    return folder
+
+
+def _suite(tmp_path: Path, checkpoints: Path, name: str = "two.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(f"""
+[sweep]
+name = "two"
+
+[study]
+agents = {N}
+scenarios = 1
+max_steps = 40
+checkpoint_dir = "{checkpoints}"
+
+[grid]
+arena = "atrium"
+seed = [3, 4]
+""")
+    return path
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory: pytest.TempPathFactory, checkpoints: Path) -> Path:
+    tmp = tmp_path_factory.mktemp("sweep")
+    out = tmp / "out"
+    assert main(["sweep", str(_suite(tmp, checkpoints)), "--out", str(out), "--workers", "1",
+                 "--quiet"]) == 0
+    return out
+
+
+def test_suite_cells_are_the_grid_product(tmp_path: Path, checkpoints: Path):
+    suite = parse_suite(_suite(tmp_path, checkpoints))
+    assert [c.name for c in suite.cells] == ["000_seed-3", "001_seed-4"]
+    assert suite.cells[1].values == {"agents": N, "scenarios": 1, "max_steps": 40,
+                                     "checkpoint_dir": str(checkpoints), "arena": "atrium",
+                                     "seed": 4}
+    argv = suite.cells[0].argv
+    assert argv[argv.index("--max-steps") + 1] == "40" and argv[argv.index("--seed") + 1] == "3"
+    est = estimate(suite, workers=2)
+    # per cell: 1 scenario x (nSF + 1SCNv(n-1)SF + (n-1)SF) = 3 episodes of 3 + 3 + 2 agents
+    assert est["episodes"] == 6 and est["agent_episodes"] == 16 and est["experiments"] == 0
+
+
+def test_two_cell_sweep_writes_studies_and_index(swept: Path):
+    index = json.loads((swept / "sweep.json").read_text())
+    assert index["format"] == "scn-mujoco-sweep" and sorted(index["cells"]) == [
+        "000_seed-3", "001_seed-4"]
+    for name, cell in index["cells"].items():
+        report = json.loads((swept / "cells" / name / "report.json").read_text())
+        assert cell["done"] and report["config"]["seed"] == cell["values"]["seed"]
+        assert cell["headline"] == headline(report)
+        exps = cell["headline"][str(N)]["experiments"]
+        assert set(exps) == {"3SF", "1SCNv2SF", "2SF", "1SCNv2SF-1SCN"}
+        assert exps["3SF"]["arrived"] + exps["3SF"]["not_arrived"] == N - 1
+        assert exps["3SF"]["ttd_mean"] == report["agents"][str(N)]["experiments"]["3SF"][
+            "ttd_mean"]
+    a, b = (json.loads((swept / "cells" / n / "report.json").read_text())
+            for n in ("000_seed-3", "001_seed-4"))
+    assert a["agents"] != b["agents"]  # other seeds, other scenarios
+
+
+_KILL_AFTER_FIRST_CELL = """
+import os, signal, sys
+import scn_mujoco.sweep as s
+real = s._write_json
+def write(path, data):
+    real(path, data)
+    if len(data.get("cells", {})) == 1:  # the first cell is recorded: the driver dies
+        os.kill(os.getpid(), signal.SIGKILL)
+s._write_json = write
+from scn_mujoco.cli import main
+main(["sweep", sys.argv[1], "--out", sys.argv[2], "--workers", "1", "--quiet"])
+"""
+
+
+def test_killed_sweep_resumes_to_the_same_index(swept: Path, checkpoints: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]):
+    suite, out = _suite(tmp_path, checkpoints), tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-c", _KILL_AFTER_FIRST_CELL, str(suite), str(out)],
+                          capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+    first = out / "cells" / "000_seed-3" / "report.json"
+    stamp = first.stat().st_mtime_ns
+    assert not (out / "cells" / "001_seed-4" / "report.json").exists()
+    code, stdout, err = _cli(["sweep", str(suite), "--out", str(out), "--workers", "1",
+                              "--quiet"], capsys)
+    assert code == 0, err
+    assert "001_seed-4: done" in err and "000_seed-3" not in err  # the done cell is skipped
+    assert first.stat().st_mtime_ns == stamp
+    want = json.loads((swept / "sweep.json").read_text())["cells"]
+    got = json.loads((out / "sweep.json").read_text())["cells"]
+    assert {k: v["headline"] for k, v in got.items()} == {k: v["headline"]
+                                                          for k, v in want.items()}
+    for name in want:
+        path = Path("cells") / name / "runs" / f"n{N}" / "scenario_000.npz"
+        with np.load(swept / path) as x, np.load(out / path) as y:
+            for k in x.files:
+                if k != "wall_time_s":
+                    np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+
+
+def test_rerun_of_a_finished_sweep_does_nothing(swept: Path, tmp_path: Path, checkpoints: Path,
+                                                capsys: pytest.CaptureFixture[str]):
+    before = (swept / "sweep.json").read_text()
+    code, stdout, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(swept),
+                              "--quiet"], capsys)
+    assert code == 0 and "cell " not in err  # no cell ran again
+    assert json.loads((swept / "sweep.json").read_text())["cells"] == json.loads(before)["cells"]
+
+
+def test_another_suite_into_the_same_out_is_refused(swept: Path, tmp_path: Path,
+                                                    checkpoints: Path,
+                                                    capsys: pytest.CaptureFixture[str]):
+    other = _suite(tmp_path, checkpoints)
+    other.write_text(other.read_text().replace("seed = [3, 4]", "seed = [3, 5]"))
+    code, _, err = _cli(["sweep", str(other), "--out", str(swept), "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "holds another suite" in err
+
+
+def test_dry_run_prints_cells_and_cost_and_writes_nothing(tmp_path: Path, checkpoints: Path,
+                                                          capsys: pytest.CaptureFixture[str]):
+    suite = _suite(tmp_path, checkpoints)
+    code, out, err = _cli(["sweep", str(suite), "--dry-run", "--out", str(tmp_path / "o")],
+                          capsys)
+    assert code == 0, err
+    assert "2 cells" in out and "cell 000_seed-3: evaluate" in out and "--seed 4" in out
+    assert "estimated cost: 6 study episodes" in out and "core-hours" in out
+    assert not (tmp_path / "o").exists()
+
+
+MALFORMED = [
+    ("[grid\nseed = [1]\n", "not valid TOML"),
+    ("[grids]\nseed = [1]\n", "grids: unknown table"),
+    ("[grid]\nsede = [1, 2]\n", "grid.sede: evaluate has no --sede option"),
+    ("[study]\nscenarios = \"fifty\"\n", "study.scenarios: argument --scenarios: invalid int"),
+    ("[grid]\nseed = []\n", "grid.seed: empty list"),
+    ("[grid]\nseed = [1, 1]\n", "grid.seed: a value is listed twice"),
+    ("[grid]\nout = [\"a\"]\n", "grid.out: set by the sweep command itself"),
+    ("[study]\nquiet = true\n", "study.quiet: set by the sweep command itself"),
+    ("[study]\nseed = 1\n[grid]\nseed = [2]\n", "grid.seed: also set in [study]"),
+    ("[sweep]\ntitle = \"x\"\n", "sweep.title: unknown key"),
+    ("[study]\nseed = {a = 1}\n", "study.seed: expected a number"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nout = \"a.h5\"\n",
+     "datasets[0].experiments: missing"),
+    ("[[datasets]]\narena = \"moon\"\nagents = 3\nexperiments = 4\nout = \"a.h5\"\n",
+     "datasets[0].arena: unknown arena"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = \"4\"\nout = \"a.h5\"\n",
+     "datasets[0].experiments: expected int"),
+    ("[study]\nagents = 2\n", "--agents values must be at least 3"),
+    ("", "grid: the suite declares no cells and no datasets"),
+]
+
+
+@pytest.mark.parametrize(("text", "needle"), MALFORMED)
+def test_malformed_suite_is_one_line_exit_2(text: str, needle: str, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]):
+    suite = tmp_path / "bad.toml"
+    suite.write_text(text)
+    out = tmp_path / "out"
+    code, stdout, err = _cli(["sweep", str(suite), "--out", str(out)], capsys)
+    assert code == 2 and err.count("\n") == 1 and err.startswith("scn-mujoco: error: ")
+    assert needle in err and str(suite) in err
+    assert not out.exists()
+
+
+def test_missing_suite_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    code, _, err = _cli(["sweep", str(tmp_path / "none.toml"), "--dry-run"], capsys)
+    assert code == 2 and "does not exist" in err and err.count("\n") == 1
+    with pytest.raises(ConfigError, match="--out is required"):
+        main_args = ["sweep", str(_suite(tmp_path, tmp_path))]
+        from scn_mujoco.cli import build_parser
+
+        args = build_parser().parse_args(main_args)
+        args.func(args)
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "examples" / "suites").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_example_suites_dry_run(path: Path, capsys: pytest.CaptureFixture[str]):
+    try:
+        suite = parse_suite(path)
+    except ConfigError as exc:
+        if "option in this build" in str(exc):  # issue 12/13 options not in this build yet
+            pytest.skip(str(exc))
+        raise
+    assert suite.cells or suite.datasets
+    code, out, err = _cli(["sweep", str(path), "--dry-run"], capsys)
+    assert code == 0 and "estimated cost" in out
