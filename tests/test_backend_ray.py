@@ -300,3 +300,18 @@ def test_four_scenario_evaluate_via_ray_equals_local(ray_instance, checkpoints: 
                 if k != "wall_time_s":  # the only field that is not a result
                     np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}: {k}")
     assert not list((tmp_path / "ray").rglob("*.tmp.npz"))
+
+
+@needs_ray
+def test_two_cell_sweep_via_ray_equals_local(ray_instance, checkpoints: Path, tmp_path: Path):
+    suite = tmp_path / "two.toml"
+    suite.write_text(f'[study]\nagents = 3\nscenarios = 2\nmax_steps = 40\n'
+                     f'checkpoint_dir = "{checkpoints}"\n[grid]\nseed = [1, 2]\n')
+    heads = {}
+    for name, extra in (("local", ["--workers", "1"]), ("ray", ["--backend", "ray"])):
+        out = tmp_path / name
+        assert main(["sweep", str(suite), "--out", str(out), "--quiet", *extra]) == 0
+        cells = json.loads((out / "sweep.json").read_text())["cells"]
+        heads[name] = {k: v["headline"] for k, v in cells.items()}
+    assert sorted(heads["ray"]) == ["000_seed-1", "001_seed-2"]
+    assert heads["ray"] == heads["local"]
