@@ -46,7 +46,7 @@ class PathCollisionChecker:
         root = mjcf.RootElement(model="collision_probe")
         arena_root = arena.build_mjcf()
         for geom in arena_root.worldbody.get_children("geom"):
-            if geom.name and geom.name.startswith("wall"):
+            if geom.name in arena.wall_names:
                 root.worldbody.add("geom", name=geom.name, type=geom.type, size=geom.size,
                                    pos=geom.pos, euler=geom.euler, contype=0,
                                    conaffinity=all_bits)

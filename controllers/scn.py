@@ -32,6 +32,7 @@ the robot stops (zero velocity) and lets the social-force agents go around it.
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,7 @@ from scn_mujoco.arenas import Arena
 from scn_mujoco.constants import (
     ACTION_SPEED,
     ACTION_STEPS,
+    DT,
     LAMBDA,
     N_ACTIONS,
     SF_WARMUP_STEPS,
@@ -57,7 +59,7 @@ from scn_mujoco.topology import to_agent_frame, topologies
 
 
 def action_offsets(n_actions: int = N_ACTIONS, steps: int = ACTION_STEPS,
-                   speed: float = ACTION_SPEED, dt: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+                   speed: float = ACTION_SPEED, dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
     """The action set in the goal-aligned frame: headings (A,) [rad] and waypoints (A, W, 2) [m].
 
     Heading 0 points at the goal; waypoint j is (j + 1) * speed * dt along the heading.
@@ -103,13 +105,14 @@ class SCNPlanner:
         efficiency: unit of E, ``"metres"`` (the paper's, default) or ``"action_lengths"``
             (E divided by the action length; ablation only).
         warmup: steps of social force before planning.
+        dt: control step [s] (the world's; the action set's waypoints are dt apart).
     """
 
     name = "scn"
 
     def __init__(self, agent: int, scenario: Scenario, robots: Sequence[RobotSpec], model: Any,
                  *, lam: float = LAMBDA, efficiency: str = "metres",
-                 warmup: int = SF_WARMUP_STEPS) -> None:
+                 warmup: int = SF_WARMUP_STEPS, dt: float = DT) -> None:
         n = scenario.n_agents
         if model.config.n != n or not model.config.with_action:
             raise CheckpointError(
@@ -129,7 +132,8 @@ class SCNPlanner:
         self.start = scenario.starts[agent]
         self.goal = scenario.goals[agent]
         self.order = np.array([agent] + [j for j in range(n) if j != agent])
-        self.headings, self.offsets = action_offsets()
+        self.dt = float(dt)
+        self.headings, self.offsets = action_offsets(dt=self.dt)
         self.length = float(np.linalg.norm(self.offsets[0, -1]))
         self.efficiency = efficiency
         self.e_scale = self.length if efficiency == "action_lengths" else 1.0
@@ -144,9 +148,12 @@ class SCNPlanner:
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, agent: int, robots: Sequence[RobotSpec], *,
-                     checkpoint: str | Path | None = None) -> SCNPlanner:
-        """A planner with the shipped (or given) checkpoint for the scenario's agent count."""
-        from scn_mujoco.training.checkpoint import default_checkpoint_path, load_checkpoint
+                     checkpoint: str | Path | None = None, **options: Any) -> SCNPlanner:
+        """A planner with the shipped (or given) checkpoint for the scenario's agent count.
+
+        ``options`` are the constructor's keyword options (``lam``, ``warmup``, ``dt``).
+        """
+        from scn_mujoco.training.checkpoint import default_checkpoint_path
 
         path = checkpoint or default_checkpoint_path(scenario.n_agents, with_action=True)
         if checkpoint is None and not Path(path).exists():
@@ -154,8 +161,13 @@ class SCNPlanner:
                 f"no shipped SCN model for {scenario.n_agents} agents ({path}); train one with"
                 " `scn-mujoco train` and pass --checkpoint"
             )
-        model, _ = load_checkpoint(path, expect_n=scenario.n_agents, expect_action=True)
-        return cls(agent, scenario, robots, model)
+        try:
+            st = os.stat(path)
+            stamp = (st.st_mtime_ns, st.st_size)
+        except OSError:
+            stamp = (0, 0)  # load_checkpoint names the missing file
+        model = _load_model(str(path), scenario.n_agents, stamp)
+        return cls(agent, scenario, robots, model, **options)
 
     # -- Algorithm 1 -----------------------------------------------------------------------
     def candidate_paths(self, position: np.ndarray) -> np.ndarray:
@@ -192,7 +204,7 @@ class SCNPlanner:
         others = self.order[1:]
         steps = np.arange(1, paths.shape[1] + 1)[None, :, None] * obs.dt
         predicted = obs.positions[others, None, :] + obs.velocities[others, None, :] * steps
-        predicted[obs.arrived[others]] = np.nan
+        predicted[obs.absent[others]] = np.nan
         hits = self.checker.check(paths, predicted)
         free = ~hits.any(axis=1)
         A = len(paths)
@@ -226,3 +238,34 @@ class SCNPlanner:
             "fallback": float(not free.any()),
         }
         return PlanarVelocity(np.array([[v[0], v[1], 0.0]]))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_model(path: str, n: int, stamp: tuple[int, int]) -> Any:
+    """A checkpoint's model, loaded and verified once per process and file version ``stamp``
+    (mtime, size); planners share it (it is only evaluated)."""
+    from scn_mujoco.training.checkpoint import load_checkpoint
+
+    model, _ = load_checkpoint(path, expect_n=n, expect_action=True)
+    return model
+
+
+#: Options of the SCN planner's registry factory (keyword arguments of :class:`SCNPlanner`).
+SCN_OPTIONS = ("lam", "efficiency", "warmup")
+
+
+def make_policy(scenario: Scenario, agents: np.ndarray, robots: Sequence[RobotSpec],
+                options: dict[str, Any]) -> SCNPlanner:
+    """Registry factory: the SCN planner of one agent (options ``lam``, ``efficiency``,
+    ``warmup``; ``dt`` and ``checkpoint`` from the run)."""
+    opts = dict(options)
+    checkpoint = opts.pop("checkpoint", None)
+    dt = opts.pop("dt", DT)
+    unknown = set(opts) - set(SCN_OPTIONS)
+    if unknown:
+        raise ConfigError(f"unknown option(s) for policy scn: {', '.join(sorted(unknown))};"
+                          f" known: {', '.join(SCN_OPTIONS)}")
+    if len(agents) != 1:
+        raise ConfigError(f"an SCN planner drives one agent, asked for {len(agents)}")
+    return SCNPlanner.for_scenario(scenario, int(agents[0]), robots, checkpoint=checkpoint,
+                                   dt=dt, **opts)

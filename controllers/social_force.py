@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import Any
 
 import numpy as np
 
@@ -216,10 +217,19 @@ class SocialForce:
     def velocity_targets(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
         """The capped velocities the model asks for at the end of this step, shape (m, 2)."""
         acc = social_accelerations(obs.positions, obs.velocities, obs.goals, self._arrays,
-                                   self.arena, ignore=obs.arrived)[agents]
+                                   self.arena, ignore=obs.absent)[agents]
         return capped_velocity(obs.velocities[agents], acc, obs.dt, self._arrays["v_max"][agents])
 
     def act(self, obs: Observation, agents: np.ndarray) -> PlanarForce:
         v_next = self.velocity_targets(obs, agents)
         force = obs.masses[agents, None] * (v_next - obs.velocities[agents]) / obs.dt
         return PlanarForce(force)
+
+
+def make_policy(scenario: Any, agents: np.ndarray, robots: Any, options: dict) -> SocialForce:
+    """Registry factory: one vectorised instance for all social-force agents of the scene
+    (every agent's parameters from the scenario; no options)."""
+    unknown = set(options) - {"dt"}
+    if unknown:
+        raise ConfigError(f"unknown option(s) for policy sf: {', '.join(sorted(unknown))}")
+    return SocialForce(scenario.arena, list(scenario.sf_params))

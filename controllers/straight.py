@@ -25,3 +25,15 @@ class StraightToGoal:
         speed = np.minimum(self.speed, dist / obs.dt)
         v = np.where(dist > 1e-9, delta / np.maximum(dist, 1e-9) * speed, 0.0)
         return PlanarVelocity(np.concatenate([v, np.zeros((len(agents), 1))], axis=1))
+
+
+def make_policy(scenario: object, agents: np.ndarray, robots: object,
+                options: dict) -> StraightToGoal:
+    """Registry factory: one straight-line agent (option ``speed`` [m/s])."""
+    from scn_mujoco.errors import ConfigError
+
+    unknown = set(options) - {"speed", "dt"}
+    if unknown:
+        raise ConfigError(f"unknown option(s) for policy straight: {', '.join(sorted(unknown))}"
+                          "; known: speed")
+    return StraightToGoal(**({"speed": options["speed"]} if "speed" in options else {}))

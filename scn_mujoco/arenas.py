@@ -71,6 +71,17 @@ class Arena(abc.ABC):
 
     @property
     @abc.abstractmethod
+    def wall_names(self) -> tuple[str, ...]:
+        """Names of the wall geoms :meth:`build_mjcf` adds to the worldbody (the one place
+        walls are identified: the world's contact scan and the planner's collision probe)."""
+
+    @abc.abstractmethod
+    def outline(self, offset: float = 0.0) -> np.ndarray:
+        """The walls' inner surface as a closed polyline, shape (k, 2) [m] (first point
+        repeated last), pushed ``offset`` [m] outwards (``WALL_THICKNESS``: the outer edge)."""
+
+    @property
+    @abc.abstractmethod
     def extent(self) -> tuple[float, float]:
         """Half sizes (x, y) of the walled region's bounding box [m] (for cameras and plots)."""
 
@@ -125,15 +136,23 @@ class Atrium(Arena):
     def inside(self, xy: np.ndarray, clearance: float) -> np.ndarray:
         return np.linalg.norm(np.asarray(xy, dtype=float), axis=-1) <= self.radius - clearance
 
+    @property
+    def wall_names(self) -> tuple[str, ...]:
+        return tuple(f"wall{k}" for k in range(ATRIUM_SEGMENTS))
+
+    def outline(self, offset: float = 0.0) -> np.ndarray:
+        a = np.linspace(0.0, 2.0 * np.pi, 2 * ATRIUM_SEGMENTS + 1)
+        return (self.radius + offset) * np.stack([np.cos(a), np.sin(a)], axis=1)
+
     def _add_walls(self, root: mjcf.RootElement) -> None:
         rc = self.radius + WALL_THICKNESS / 2
         # Segments slightly longer than the chord so that neighbours overlap (no gaps).
         half_len = rc * np.tan(np.pi / ATRIUM_SEGMENTS) * 1.05
-        for k in range(ATRIUM_SEGMENTS):
+        for k, name in enumerate(self.wall_names):
             a = 2 * np.pi * k / ATRIUM_SEGMENTS
             root.worldbody.add(
                 "geom",
-                name=f"wall{k}",
+                name=name,
                 type="box",
                 size=[WALL_THICKNESS / 2, half_len, WALL_HEIGHT / 2],
                 pos=[rc * np.cos(a), rc * np.sin(a), WALL_HEIGHT / 2],
@@ -205,15 +224,23 @@ class Hallway(Arena):
             np.abs(xy[..., 1]) <= self.width / 2 - clearance
         )
 
+    @property
+    def wall_names(self) -> tuple[str, ...]:
+        return ("wall_east", "wall_west", "wall_south", "wall_north")
+
+    def outline(self, offset: float = 0.0) -> np.ndarray:
+        hx, hy = self.length / 2 + offset, self.width / 2 + offset
+        return np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
+
     def _add_walls(self, root: mjcf.RootElement) -> None:
         hx, hy, t = self.length / 2, self.width / 2, WALL_THICKNESS
-        specs = {
-            "wall_east": ([hx + t / 2, 0], [t / 2, hy + t]),
-            "wall_west": ([-hx - t / 2, 0], [t / 2, hy + t]),
-            "wall_south": ([0, -hy - t / 2], [hx + t, t / 2]),
-            "wall_north": ([0, hy + t / 2], [hx + t, t / 2]),
-        }
-        for name, (pos, size) in specs.items():
+        boxes = (
+            ([hx + t / 2, 0], [t / 2, hy + t]),
+            ([-hx - t / 2, 0], [t / 2, hy + t]),
+            ([0, -hy - t / 2], [hx + t, t / 2]),
+            ([0, hy + t / 2], [hx + t, t / 2]),
+        )
+        for name, (pos, size) in zip(self.wall_names, boxes, strict=True):
             root.worldbody.add(
                 "geom",
                 name=name,

@@ -9,8 +9,9 @@ Python cost is shared by the whole batch and the loop runs close to the bare phy
 Differences from :class:`scn_mujoco.sim.Simulator`, which records everything for one episode:
 contacts are counted at control-step ends only, and MuJoCo warnings are checked once per episode
 at its end (MuJoCo's warning counters accumulate, so none is missed); NaN states are checked every
-control step. Both loops apply the same forces, so a scenario gives the same trajectory in both
-(tested).
+control step. Arrivals, contacts and warnings use the same functions as the episode loop
+(:mod:`scn_mujoco.recorder`); the batch loop has the ``leave`` arrival rule only. Both loops
+apply the same forces, so a scenario gives the same trajectory in both (tested).
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ import numpy as np
 
 from scn_mujoco.constants import TIME_LIMIT
 from scn_mujoco.controllers.social_force import capped_velocity, social_accelerations, stack_params
-from scn_mujoco.errors import ConfigError, SimulationError
-from scn_mujoco.recorder import warning_text
+from scn_mujoco.errors import ConfigError
+from scn_mujoco.recorder import PhysicsMonitor, arrived_within, has_robot_contact
 from scn_mujoco.robots import ACTUATOR_MOTOR, ACTUATOR_VELOCITY, RobotSpec
 from scn_mujoco.scenarios import Scenario
 from scn_mujoco.world import World
@@ -75,6 +76,8 @@ def run_social_force_batch(
 
     models = [copy.copy(world.model) for _ in range(B)]
     datas = [mujoco.MjData(m) for m in models]
+    monitors = [PhysicsMonitor(d, f"scenario seed {s.seed}: ")
+                for d, s in zip(datas, scenarios, strict=True)]
     goals = np.stack([s.goals for s in scenarios])  # (B, n, 2)
     params = stack_batch_params(scenarios)
     v_max = params["v_max"]
@@ -88,7 +91,7 @@ def run_social_force_batch(
     vel = np.zeros((B, n, 2))
     for b, d in enumerate(datas):
         positions[0, b] = d.xpos[body, :2]
-    arrived = np.linalg.norm(positions[0] - goals, axis=-1) <= goal_radius
+    arrived = arrived_within(positions[0], goals, goal_radius)
     arrival = np.where(arrived, 0, -1)
     running = ~arrived.all(axis=1)
     end_step = np.where(running, T, 0)
@@ -119,14 +122,12 @@ def run_social_force_batch(
             positions[k + 1, b] = d.xpos[body, :2]
             vel[b] = d.qvel[slides]
             if d.ncon:
-                contact_steps[b] += _robot_contact(d, idx.geom_agent)
+                contact_steps[b] += has_robot_contact(d, idx.geom_agent)
         positions[k + 1, ~running] = positions[k, ~running]
         if not np.isfinite(positions[k + 1, live]).all():
             bad = live[~np.isfinite(positions[k + 1, live]).all(axis=(1, 2))][0]
-            raise SimulationError(
-                f"scenario seed {scenarios[bad].seed}: non-finite state at step {k + 1}"
-            )
-        now = np.linalg.norm(positions[k + 1] - goals, axis=-1) <= goal_radius
+            monitors[bad].check(k + 1, dt, finite=False)
+        now = arrived_within(positions[k + 1], goals, goal_radius)
         newly = now & ~arrived & running[:, None]
         arrival[newly] = k + 1
         for b, a in zip(*np.nonzero(newly), strict=True):
@@ -136,9 +137,8 @@ def run_social_force_batch(
         finished = running & arrived.all(axis=1)
         end_step[finished] = k + 1
         running &= ~finished
-    for d, s in zip(datas, scenarios, strict=True):
-        if any(d.warning[i].number for i in range(len(d.warning))):
-            raise SimulationError(f"scenario seed {s.seed}: MuJoCo warned {warning_text(d)}")
+    for b, monitor in enumerate(monitors):  # counters accumulate: none is missed
+        monitor.check(int(end_step[b]), dt, finite=True)
     return [
         EpisodeResult(
             positions=positions[: end_step[b] + 1, b].copy(),
@@ -155,9 +155,3 @@ def stack_batch_params(scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:
     out = {key: np.stack([p[key] for p in per]) for key in per[0] if not key.startswith("_")}
     out["_anisotropic"] = any(p["_anisotropic"] for p in per)
     return out
-
-
-def _robot_contact(d: mujoco.MjData, geom_agent: np.ndarray) -> int:
-    g = np.asarray(d.contact.geom).reshape(-1, 2)
-    a = geom_agent[g]
-    return int(np.any((a[:, 0] >= 0) & (a[:, 1] >= 0) & (a[:, 0] != a[:, 1])))

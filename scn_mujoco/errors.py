@@ -36,3 +36,7 @@ class CheckpointError(ScnError, ValueError):
 
 class RenderError(ScnError, RuntimeError):
     """Offscreen rendering is unavailable (no GL platform) or failed."""
+
+
+class OutputError(ScnError, OSError):
+    """An output file or folder cannot be written (full disk, read-only, not a folder, ...)."""

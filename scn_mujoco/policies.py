@@ -1,33 +1,179 @@
 """Policy registry: names on the command line -> policy objects for a scenario.
 
-``sf`` (social force; all social-force agents of a scene share one vectorised instance),
-``straight`` (straight to the goal through the velocity controller), ``scn`` (the SCN planner,
-one instance per agent, needs a trained checkpoint for the scene's agent count).
+A policy is known by a :class:`~scn_mujoco.controllers.base.PolicySpec` (its factory and
+metadata: role, colour, whether it needs a checkpoint, whether one instance drives several
+agents, help text). Three ways to name one:
+
+* a built-in: ``sf`` (social force; all social-force agents of a scene share one vectorised
+  instance), ``straight`` (straight to the goal through the velocity controller), ``scn`` (the
+  SCN planner, one instance per agent, needs a trained checkpoint for the scene's agent count).
+  Adding a built-in is one module with a factory plus one entry in :data:`BUILTINS`;
+* a plug-in installed by a package that declares the entry-point group ``scn_mujoco.policies``
+  (``name = "package.module:attribute"``): it shows up in ``--help`` and by its name;
+* an import path ``package.module:attribute`` given directly (the current folder is importable,
+  so ``examples.my_planner:make`` works from a checkout).
+
+The attribute is a ``PolicySpec`` or a factory ``factory(scenario, agents, robots, options) ->
+Policy`` (then: a planner, one instance per agent, no checkpoint). Unknown names, failing imports
+and factories that do not return a policy raise :class:`~scn_mujoco.errors.ConfigError` (one
+line on the command line).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import importlib
+import importlib.metadata
+import os
+import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-from scn_mujoco.controllers.base import Policy
-from scn_mujoco.controllers.social_force import SocialForce
-from scn_mujoco.controllers.straight import StraightToGoal
-from scn_mujoco.errors import ConfigError
+import numpy as np
+
+from scn_mujoco.controllers.base import Policy, PolicySpec
+from scn_mujoco.errors import ConfigError, ScnError
 from scn_mujoco.robots import RobotSpec
 from scn_mujoco.scenarios import Scenario
 
-POLICY_NAMES = ("sf", "straight", "scn")
+#: Entry-point group of third-party policies.
+ENTRY_POINT_GROUP = "scn_mujoco.policies"
+#: Colour of SCN agents (RGBA).
+SCN_COLOUR = (0.85, 0.1, 0.1, 1.0)
+
+#: The built-in policies, in ``--help`` order.
+BUILTINS: dict[str, PolicySpec] = {
+    spec.name: spec
+    for spec in (
+        PolicySpec("sf", "scn_mujoco.controllers.social_force:make_policy", role="crowd",
+                   shared_instance=True,
+                   help="social force (Helbing & Molnar), the crowd"),
+        PolicySpec("straight", "scn_mujoco.controllers.straight:make_policy",
+                   help="straight to the goal at 1.2 m/s"),
+        PolicySpec("scn", "scn_mujoco.controllers.scn:make_policy", colour=SCN_COLOUR,
+                   needs_checkpoint=True,
+                   help="the SCN planner (needs the model for the agent count)"),
+    )
+}
+_REGISTERED: dict[str, PolicySpec] = {}
+_RESOLVED: dict[str, PolicySpec] = {}
 
 
-def parse_policies(text: str, n_agents: int) -> list[str]:
-    """``"scn,sf,sf"`` or ``"sf"`` (one for all) -> one policy name per agent."""
-    names = [p.strip().lower() for p in text.split(",") if p.strip()]
+def register(spec: PolicySpec, *, replace: bool = False) -> PolicySpec:
+    """Add a policy under ``spec.name`` (this process only); returns the spec."""
+    if not isinstance(spec, PolicySpec):
+        raise ConfigError(f"register() needs a PolicySpec, got {type(spec).__name__}")
+    if not replace and (spec.name in BUILTINS or spec.name in _REGISTERED):
+        raise ConfigError(f"a policy named {spec.name!r} exists already")
+    _REGISTERED[spec.name] = spec
+    _RESOLVED.pop(spec.name, None)
+    return spec
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def policy_names() -> tuple[str, ...]:
+    """Every policy known by name: built-ins, registered ones, installed plug-ins."""
+    names = list(BUILTINS) + [n for n in _REGISTERED if n not in BUILTINS]
+    names += [n for n in sorted(_entry_points()) if n not in names]
+    return tuple(names)
+
+
+def _spec_from_object(name: str, obj: Any, origin: str) -> PolicySpec:
+    if isinstance(obj, PolicySpec):
+        return obj
+    if callable(obj):
+        doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
+        return PolicySpec(name, obj, help=doc[0] if doc else f"plug-in {origin}")
+    raise ConfigError(f"policy plug-in {origin} is a {type(obj).__name__}, not a factory or a"
+                      " PolicySpec")
+
+
+def _import_attribute(path: str) -> Any:
+    """``package.module:attribute`` -> the object (the current folder is importable)."""
+    module_name, _, attr = path.partition(":")
+    if not module_name or not attr:
+        raise ConfigError(f"policy import path {path!r} must look like package.module:factory")
+    cwd = os.getcwd()
+    if cwd not in sys.path and "" not in sys.path:
+        sys.path.append(cwd)
+    try:
+        module = importlib.import_module(module_name)
+    except ScnError:
+        raise
+    except Exception as exc:  # the user's module: any error is theirs, reported in one line
+        raise ConfigError(f"cannot import policy plug-in {path!r}: {type(exc).__name__}:"
+                          f" {_first_line(exc)}") from None
+    obj: Any = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ConfigError(f"policy plug-in {path!r}: module {module_name!r} has no"
+                              f" attribute {attr!r}") from None
+    return obj
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def policy_spec(name: str) -> PolicySpec:
+    """The spec of a policy name, plug-in name or import path.
+
+    Raises:
+        ConfigError: unknown name (listing the known ones), or a plug-in that does not import.
+    """
+    name = name.strip()
+    key = name if ":" in name else name.lower()
+    if key in _RESOLVED:
+        return _RESOLVED[key]
+    if key in _REGISTERED:
+        spec = _REGISTERED[key]
+    elif key in BUILTINS:
+        spec = BUILTINS[key]
+    elif ":" in key:
+        spec = _spec_from_object(key, _import_attribute(key), repr(key))
+        if spec.name != key:  # the CLI name is the import path
+            spec = PolicySpec(key, spec.factory, role=spec.role, colour=spec.colour,
+                              needs_checkpoint=spec.needs_checkpoint,
+                              shared_instance=spec.shared_instance, help=spec.help)
+    else:
+        ep = _entry_points().get(key)
+        if ep is None:
+            raise ConfigError(f"unknown policy {name!r}; choose from:"
+                              f" {', '.join(policy_names())}, or give package.module:factory")
+        try:
+            obj = ep.load()
+        except Exception as exc:
+            raise ConfigError(f"cannot load policy plug-in {key!r} ({ep.value}):"
+                              f" {type(exc).__name__}: {_first_line(exc)}") from None
+        spec = _spec_from_object(key, obj, f"{key!r} ({ep.value})")
+    _RESOLVED[key] = spec
+    return spec
+
+
+def policy_help() -> str:
+    """One line naming every policy with its help text (for ``--policy``'s help)."""
+    parts = []
+    for name in policy_names():
+        spec = BUILTINS.get(name) or _REGISTERED.get(name)
+        parts.append(f"{name} ({spec.help})" if spec is not None and spec.help else name)
+    return "; ".join(parts) + "; or a plug-in as package.module:factory"
+
+
+def parse_policies(text: str | Sequence[str], n_agents: int) -> list[str]:
+    """``"scn,sf,sf"`` or ``"sf"`` (one for all) -> one validated policy name per agent."""
+    names = [p.strip() for p in (text.split(",") if isinstance(text, str) else text)
+             if p.strip()]
     if not names:
         raise ConfigError("--policy needs at least one policy name")
+    names = [n if ":" in n else n.lower() for n in names]
     for name in names:
-        if name not in POLICY_NAMES:
-            raise ConfigError(f"unknown policy {name!r}; choose from: {', '.join(POLICY_NAMES)}")
+        policy_spec(name)
     if len(names) == 1:
         names = names * n_agents
     if len(names) != n_agents:
@@ -37,25 +183,91 @@ def parse_policies(text: str, n_agents: int) -> list[str]:
     return names
 
 
+def _factory(spec: PolicySpec):
+    if isinstance(spec.factory, str):
+        obj = _import_attribute(spec.factory)
+        if not callable(obj):
+            raise ConfigError(f"policy {spec.name!r}: {spec.factory} is not callable")
+        return obj
+    return spec.factory
+
+
+def _build(spec: PolicySpec, scenario: Scenario, agents: np.ndarray,
+           robots: Sequence[RobotSpec], options: dict[str, Any]) -> Policy:
+    factory = _factory(spec)
+    try:
+        policy = factory(scenario, agents, list(robots), dict(options))
+    except ScnError:
+        raise
+    except Exception as exc:  # a plug-in's own failure, in one line
+        raise ConfigError(f"policy {spec.name!r} failed to build: {type(exc).__name__}:"
+                          f" {_first_line(exc)}") from None
+    if not isinstance(policy, Policy):
+        raise ConfigError(f"policy {spec.name!r}: its factory returned a"
+                          f" {type(policy).__name__}, not a Policy (an object with a name and"
+                          " act(obs, agents))")
+    return policy
+
+
 def make_policies(
     names: Sequence[str],
     scenario: Scenario,
     robots: Sequence[RobotSpec],
     *,
     checkpoint: str | Path | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    dt: float | None = None,
 ) -> list[Policy]:
-    """One policy object per agent (social-force agents share one)."""
-    sf = SocialForce(scenario.arena, list(scenario.sf_params))
-    out: list[Policy] = []
-    for i, name in enumerate(names):
-        if name == "sf":
-            out.append(sf)
-        elif name == "straight":
-            out.append(StraightToGoal())
-        elif name == "scn":
-            from scn_mujoco.controllers.scn import SCNPlanner
+    """One policy object per agent (agents of a ``shared_instance`` policy share one).
 
-            out.append(SCNPlanner.for_scenario(scenario, i, robots, checkpoint=checkpoint))
-        else:  # parse_policies has validated the names
-            raise ConfigError(f"unknown policy {name!r}")
-    return out
+    Args:
+        names: policy name per agent (see :func:`policy_spec`).
+        scenario: the scene.
+        robots: every agent's robot.
+        checkpoint: model checkpoint for policies that need one (None: the shipped one).
+        options: policy name -> the options of its factory.
+        dt: control step [s] (default the project's DT), given to every factory as ``dt``.
+
+    Raises:
+        ConfigError: an unknown or broken policy, or bad options.
+    """
+    from scn_mujoco.constants import DT
+
+    options = options or {}
+    specs = [policy_spec(n) for n in names]
+    out: list[Policy | None] = [None] * len(names)
+    shared: dict[str, Policy] = {}
+    for i, (name, spec) in enumerate(zip(names, specs, strict=True)):
+        opts: dict[str, Any] = {**dict(options.get(name, {})), "dt": DT if dt is None else dt}
+        if spec.needs_checkpoint:
+            opts["checkpoint"] = checkpoint
+        if spec.shared_instance:
+            if name not in shared:
+                agents = np.array([j for j, n in enumerate(names) if n == name])
+                shared[name] = _build(spec, scenario, agents, robots, opts)
+            out[i] = shared[name]
+        else:
+            out[i] = _build(spec, scenario, np.array([i]), robots, opts)
+    return [p for p in out if p is not None]
+
+
+def policy_role(name: str) -> str:
+    """``"crowd"`` or ``"planner"`` (unknown names count as planners)."""
+    try:
+        return policy_spec(name).role
+    except ConfigError:
+        return "planner"
+
+
+def agent_colours(policies: Sequence[str]) -> np.ndarray:
+    """RGBA per agent in [0, 1], shape (n, 4): the policy's colour, else the index colour."""
+    from scn_mujoco.world import agent_colour
+
+    out = []
+    for i, name in enumerate(policies):
+        try:
+            colour = policy_spec(name).colour
+        except ConfigError:
+            colour = None
+        out.append(np.asarray(colour, float) if colour is not None else agent_colour(i))
+    return np.array(out, dtype=float).reshape(-1, 4)

@@ -3,10 +3,12 @@
 Timelines: ``step`` (control step k, a sequence) and ``time`` (k dt, a duration [s]).
 Entities (world frame, metres; open the file with ``rerun run.rrd``):
 
-* ``arena/walls`` (static line strips of the arena's default size), ``arena/goals`` and
-  ``arena/starts`` (static points, goal-region radius), one colour per agent (SCN agents red);
-* ``agents`` (points with footprint radii and labels ``"i policy"``) and ``agents/{i}/trail``
-  (the last ``trail_steps`` positions) at every step; ``agents/{i}/speed`` [m/s] series;
+* ``arena/walls`` (static line strips of the outline the trajectory recorded), ``arena/goals``
+  and ``arena/starts`` (static points, goal-region radius), one colour per agent (the policy
+  registry's colour: SCN agents red; others by index);
+* ``agents`` (points with the recorded footprint radii and labels ``"i policy"``) and
+  ``agents/{i}/trail`` (the last ``trail_steps`` positions) at every step;
+  ``agents/{i}/speed`` [m/s] series;
 * ``contacts`` (points at the contact, labelled ``"a-b"`` or ``"a-wall"`` with the depth) and
   ``contacts/log`` (text) at the steps where contacts happened;
 * ``braid/{i}/crossings`` (crossings so far of the x-projection in agent i's frame F_i, a
@@ -30,7 +32,6 @@ import numpy as np
 
 from scn_mujoco.errors import ScnError
 from scn_mujoco.trajectory import Trajectory
-from scn_mujoco.world import SCN_COLOUR, agent_colour
 
 if TYPE_CHECKING:
     import rerun
@@ -38,45 +39,29 @@ if TYPE_CHECKING:
 APP_ID = "scn-mujoco"
 #: Control steps of history in each agent's trail.
 TRAIL_STEPS = 10
-#: Footprint radius [m] used for robots that are not shipped ones.
-DEFAULT_RADIUS = 0.25
 _MAX_SERIES = 8
 _SERIES_KEYS = ("entropy", "chosen_action", "chosen_heading", "fallback")
 _BAR_KEYS = ("cost", "cost_E", "cost_H", "collision_free")
 
 
 def _colours(traj: Trajectory) -> np.ndarray:
-    """RGBA uint8 (n, 4): the run command's colouring (SCN red, the others by index)."""
-    rgba = [SCN_COLOUR if p == "scn" else agent_colour(i) for i, p in enumerate(traj.policies)]
-    return (np.asarray(rgba) * 255).round().astype(np.uint8)
+    """RGBA uint8 (n, 4): each policy's registry colour (SCN red), else the agent's index colour."""
+    from scn_mujoco.policies import agent_colours
+
+    return (agent_colours(traj.policies) * 255).round().astype(np.uint8)
 
 
-def _radii(traj: Trajectory) -> np.ndarray:
-    """Footprint radius per agent [m], from the shipped robot when the name is one."""
-    from scn_mujoco.robots import ROBOTS, load_robot
-
-    out = np.full(traj.n_agents, DEFAULT_RADIUS)
-    for i, name in enumerate(traj.robots[: traj.n_agents]):
-        if name in ROBOTS:
-            out[i] = load_robot(name).footprint_radius
-    return out
+def _radii(traj: Trajectory) -> np.ndarray | None:
+    """Footprint radius per agent [m], as the trajectory recorded it (None: a file from before
+    trajectories stored radii; rerun then draws its default point size)."""
+    radii = np.asarray(traj.radii, dtype=float)
+    return radii if radii.shape == (traj.n_agents,) and np.isfinite(radii).all() else None
 
 
-def _wall_strips(arena_name: str) -> list[np.ndarray]:
-    """Inner wall outline of the arena at its default size, as (k, 2) strips [m]."""
-    from scn_mujoco.arenas import Atrium, Hallway, make_arena
-
-    try:
-        arena = make_arena(arena_name)
-    except ScnError:
-        return []
-    if isinstance(arena, Atrium):
-        a = np.linspace(0.0, 2.0 * np.pi, 129)
-        return [arena.radius * np.stack([np.cos(a), np.sin(a)], axis=1)]
-    if isinstance(arena, Hallway):
-        hx, hy = arena.length / 2, arena.width / 2
-        return [np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])]
-    return []
+def _wall_strips(traj: Trajectory) -> list[np.ndarray]:
+    """The arena's inner wall outline as the trajectory recorded it, (k, 2) strips [m]."""
+    outline = np.asarray(traj.outline, dtype=float).reshape(-1, 2)
+    return [outline] if len(outline) >= 2 else []
 
 
 def _braid_words(traj: Trajectory, agent: int) -> list[tuple[int, ...] | None]:
@@ -151,7 +136,7 @@ class _Logger:
 
     def static(self) -> None:
         rr, t = self.rr, self.traj
-        walls = _wall_strips(t.arena)
+        walls = _wall_strips(t)
         if walls:
             self.rec.log("arena/walls", rr.LineStrips2D(walls, radii=0.05,
                                                         colors=[[90, 97, 115, 255]]), static=True)

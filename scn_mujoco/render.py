@@ -40,7 +40,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from scn_mujoco.arenas import WALL_HEIGHT, Arena, Atrium
+from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.trajectory import Trajectory
 from scn_mujoco.world import World
@@ -148,13 +148,9 @@ def interpolate_positions(positions: np.ndarray, dt: float, t: float) -> np.ndar
 
 
 def _outline(arena: Arena) -> np.ndarray:
-    """Points on the walls' inner edges at floor and wall-top height, (k, 3) [m]."""
-    ex, ey = arena.extent
-    if isinstance(arena, Atrium):
-        a = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
-        xy = np.stack([ex * np.cos(a), ey * np.sin(a)], axis=1)
-    else:
-        xy = np.array([[ex, ey], [-ex, ey], [-ex, -ey], [ex, -ey]])
+    """Points on the walls' outer edges at floor and wall-top height, (k, 3) [m] (the arena's
+    own outline, pushed out by the wall thickness)."""
+    xy = arena.outline(WALL_THICKNESS)
     return np.concatenate([np.c_[xy, np.zeros(len(xy))], np.c_[xy, np.full(len(xy), WALL_HEIGHT)]])
 
 

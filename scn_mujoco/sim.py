@@ -1,71 +1,118 @@
 """The episode loop: policies -> actuators -> MuJoCo substeps -> recorded trajectory.
 
-Every control step (dt = 0.2 s) each policy is asked once for all of its agents that have not
-arrived; forces go to the actuators directly, velocity commands through each robot's
-:class:`~scn_mujoco.controllers.velocity.VelocityController` (mink IK) and the actuator driver.
-MuJoCo then integrates ``dt / physics_timestep`` substeps. After every substep the contact list
-is scanned (only when MuJoCo reports contacts) for robot-robot and robot-wall pairs.
-Arrived agents brake to rest and stay put, and leave the scene: their footprints stop colliding
-and other agents stop reacting to them (a parked robot would otherwise keep a neighbour whose
-destination lies within a metre from ever reaching it). The episode ends when every
-agent has arrived or at the time limit. A NaN state or any MuJoCo warning ends the run with
-:class:`~scn_mujoco.errors.SimulationError`.
+Every control step (``world.dt``, 0.2 s by default) each policy is asked once for all of its
+agents that have not arrived (agents whose command is given from outside, see
+:meth:`Simulator.step`, are left out); forces go to the actuators directly, velocity commands
+through each robot's :class:`~scn_mujoco.controllers.velocity.VelocityController` (mink IK) and
+the actuator driver. MuJoCo then integrates ``dt / physics_timestep`` substeps. After every
+substep the contact list is scanned (only when MuJoCo reports contacts) for robot-robot and
+robot-wall pairs.
+
+Arrived agents brake to rest. What else they do is the arrival rule (``arrival``):
+
+* ``leave`` (default): they leave the scene: their footprints stop colliding and other agents
+  stop reacting to them (a parked robot would otherwise keep a neighbour whose destination lies
+  within a metre from ever reaching it);
+* ``stay``: they stay as parked obstacles: they keep colliding, the social force still repels
+  from them (``Observation.left_scene`` stays False), and they brake to rest every step.
+
+The episode ends when every agent has arrived or at the time limit. A NaN state or any MuJoCo
+warning ends the run with :class:`~scn_mujoco.errors.SimulationError`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-from scn_mujoco.constants import TIME_LIMIT
 from scn_mujoco.controllers.actuation import ActuatorDriver
-from scn_mujoco.controllers.base import Observation, PlanarForce, PlanarVelocity, Policy
+from scn_mujoco.controllers.base import Command, Observation, PlanarForce, PlanarVelocity, Policy
 from scn_mujoco.controllers.velocity import VelocityController
-from scn_mujoco.errors import ConfigError, SimulationError
-from scn_mujoco.recorder import warning_text
+from scn_mujoco.errors import ConfigError
+from scn_mujoco.recorder import PhysicsMonitor, Recorder, scan_contacts
 from scn_mujoco.robots import RobotSpec
 from scn_mujoco.scenarios import Scenario
-from scn_mujoco.trajectory import Trajectory
+from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.world import World
 
 
+class StepResult(NamedTuple):
+    """What one control step did.
+
+    Attributes:
+        step: the step just completed (1-based; the state is ``positions[step]``).
+        contacts: pairs that touched during the step, shape (C, 3): (agent a, agent b or -1
+            for a wall, deepest penetration [m]).
+        arrived: agents that reached their goal in this step, indices, shape (m,).
+        done: every agent has arrived.
+        truncated: the time limit was reached before every agent arrived.
+    """
+
+    step: int
+    contacts: np.ndarray
+    arrived: np.ndarray
+    done: bool
+    truncated: bool
+
+
 class Simulator:
-    """Runs one episode of ``world`` with one policy per agent.
+    """Runs one episode of ``scenario`` in ``world`` with one policy per agent.
+
+    Use :meth:`run` for a whole episode, or :meth:`reset`, then :meth:`observation` and
+    :meth:`step` until :attr:`done` or :attr:`truncated`, then :meth:`trajectory`.
 
     Args:
-        world: the compiled scene (its starts and goals are the scenario's).
+        world: the compiled scene (placed at the scenario's starts and goals on reset).
         policies: one policy per agent; agents sharing a policy object are commanded together.
-        goal_radius: arrival radius [m].
-        max_steps: time limit in control steps (default TIME_LIMIT / dt).
-        scenario: optional, recorded in the trajectory (seed).
+        scenario: starts, goals, goal radius and seed of the episode.
+        max_steps: time limit in control steps (default ``TIME_LIMIT / dt``).
+        arrival: arrival rule, ``leave`` or ``stay`` (see the module docstring).
+        policy_names: names recorded in the trajectory (default each policy's ``name``).
     """
 
     def __init__(
         self,
         world: World,
         policies: Sequence[Policy],
+        scenario: Scenario,
         *,
-        goal_radius: float,
         max_steps: int | None = None,
-        seed: int | None = None,
+        arrival: str = "leave",
+        policy_names: Sequence[str] | None = None,
     ) -> None:
-        if len(policies) != world.n_agents:
-            raise ConfigError(f"{len(policies)} policies given for {world.n_agents} agents")
+        from scn_mujoco.constants import TIME_LIMIT
+
+        if len(policies) != world.n_agents or scenario.n_agents != world.n_agents:
+            raise ConfigError(f"{len(policies)} policies and a scenario of {scenario.n_agents}"
+                              f" agents given for a world of {world.n_agents}")
+        if arrival not in ARRIVAL_RULES:
+            raise ConfigError(f"unknown arrival rule {arrival!r}; choose from:"
+                              f" {', '.join(ARRIVAL_RULES)}")
         self.world = world
+        self.scenario = scenario
         self.policies = list(policies)
-        self.goal_radius = float(goal_radius)
+        self.policy_names = list(policy_names) if policy_names is not None else [
+            p.name for p in self.policies]
+        self.goal_radius = float(scenario.goal_radius)
         self.max_steps = int(max_steps if max_steps is not None else round(TIME_LIMIT / world.dt))
         if self.max_steps <= 0:
             raise ConfigError(f"max_steps must be positive, got {self.max_steps}")
-        self.seed = seed
+        self.arrival_rule = arrival
         groups: dict[int, list[int]] = {}
         for i, p in enumerate(self.policies):
             groups.setdefault(id(p), []).append(i)
         self.groups = [(self.policies[ids[0]], np.array(ids)) for ids in groups.values()]
         self.driver = ActuatorDriver(world)
         self._velocity_controllers: dict[int, VelocityController] = {}
+        self.monitor = PhysicsMonitor(world.data)
+        self.recorder = Recorder(world.n_agents, self.max_steps, scenario.goals,
+                                 self.goal_radius)
+        self.k = 0
+        self._obs: Observation | None = None
+        self._started = False
 
     def _velocity_controller(self, agent: int) -> VelocityController:
         vc = self._velocity_controllers.get(agent)
@@ -74,182 +121,207 @@ class Simulator:
             self._velocity_controllers[agent] = vc
         return vc
 
-    def run(self) -> Trajectory:
+    # -- stepping ------------------------------------------------------------------------------
+    def reset(self) -> Observation:
+        """Back to the scenario's starts, at rest; returns the first observation."""
         w = self.world
-        m, d = w.model, w.data
-        n = w.n_agents
-        w.reset()
-        dt = w.dt
+        w.place(self.scenario.starts, self.scenario.goals)
+        self.monitor.rebase()
         idx = w.index
-        T = self.max_steps
-        positions = np.empty((T + 1, n, 2))
-        velocities = np.empty((T + 1, n, 2))
-        positions[0] = d.xpos[idx.body, :2]
-        velocities[0] = d.qvel[idx.dof[:, :2]]
-        arrived = np.linalg.norm(positions[0] - w.goals, axis=1) <= self.goal_radius
-        arrival = np.where(arrived, 0, -1)
-        contacts: list[tuple[int, int, int, float]] = []
-        infos: dict[str, list] = {}
-        info_owner: int | None = None
-        geom_agent = idx.geom_agent
-        is_wall = idx.is_wall
-        substeps = w.substeps
-        driver = self.driver
-        masses = w.masses
-        warnings = [d.warning[i] for i in range(len(d.warning))]  # views, read every step
-        warn0 = sum(x.number for x in warnings)
-        k = 0
-        for k in range(T):
-            obs = Observation(
+        d = w.data
+        self.recorder.start(d.xpos[idx.body, :2], d.qvel[idx.dof[:, :2]])
+        self.k = 0
+        self._obs = None
+        self._started = True
+        return self.observation()
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """Whether each agent has reached its goal region, shape (n,)."""
+        return self.recorder.arrived
+
+    @property
+    def done(self) -> bool:
+        """Every agent has arrived."""
+        return bool(self.recorder.arrived.all())
+
+    @property
+    def truncated(self) -> bool:
+        """The time limit was reached before every agent arrived."""
+        return self.k >= self.max_steps and not self.done
+
+    def observation(self) -> Observation:
+        """What the policies see at the current step (the scene, world frame)."""
+        if not self._started:
+            raise ConfigError("reset() the simulator before observing or stepping it")
+        if self._obs is None or self._obs.step != self.k:
+            w, rec, k = self.world, self.recorder, self.k
+            arrived = rec.arrived
+            self._obs = Observation(
                 step=k,
-                dt=dt,
-                positions=positions[k],
-                velocities=velocities[k],
+                dt=w.dt,
+                positions=rec.positions[k],
+                velocities=rec.velocities[k],
                 starts=w.starts,
                 goals=w.goals,
-                history=positions[: k + 1],
+                history=rec.positions[: k + 1],
                 arrived=arrived,
-                masses=masses,
+                masses=w.masses,
                 radii=w.footprint_radii,
+                left_scene=arrived if self.arrival_rule == "leave" else np.zeros_like(arrived),
             )
-            for policy, agents in self.groups:
-                active = agents[~arrived[agents]]
-                if len(active) == 0:
-                    continue
-                cmd = policy.act(obs, active)
-                info = getattr(policy, "last_info", None)
-                if info:
-                    # The first reporting agent keeps plain names; any other gets a prefix.
-                    owner = int(agents[0])
-                    if info_owner is None:
-                        info_owner = owner
-                    prefix = "" if owner == info_owner else f"agent{owner}."
-                    for key, value in info.items():
-                        infos.setdefault(prefix + key, [None] * T)[k] = value
-                if isinstance(cmd, PlanarForce):
-                    driver.apply_forces(active, np.asarray(cmd.force, float), dt)
-                elif isinstance(cmd, PlanarVelocity):
-                    vel = np.asarray(cmd.velocity, float)
-                    q = d.qpos[idx.qpos[active]]
-                    targets = np.stack(
-                        [self._velocity_controller(a).joint_velocities(q[j], vel[j], dt)
-                         for j, a in enumerate(active)]
-                    )
-                    driver.set_velocity_targets(active, targets)
-                else:
-                    raise ConfigError(f"policy {policy.name!r} returned {type(cmd).__name__}")
-            stopped = np.flatnonzero(arrived)
-            if len(stopped):
-                brake = -masses[stopped, None] * velocities[k][stopped] / dt
-                driver.apply_forces(stopped, brake, dt)
+        return self._obs
 
-            # Physics: substeps, contact scan after each one (cheap when ncon == 0).
-            step_contacts: dict[tuple[int, int], float] = {}
-            tracking = driver.needs_tracking
-            chunk = driver.tracking_steps if tracking else 1
-            done = 0
-            while done < substeps:
-                h = min(chunk, substeps - done)
-                if tracking:  # feedback of actuators tracking velocity targets, every chunk
-                    driver.update_tracking()
-                mujoco.mj_step(m, d, nstep=h)
-                done += h
-                if d.ncon:
-                    _scan_contacts(d, geom_agent, is_wall, step_contacts)
-            warn = sum(x.number for x in warnings)
-            if warn != warn0 or not np.isfinite(d.qpos).all():
-                raise SimulationError(
-                    f"MuJoCo reported an unstable state at control step {k + 1}"
-                    f" (t = {(k + 1) * dt:.1f} s): {warning_text(d)}"
-                )
-            positions[k + 1] = d.xpos[idx.body, :2]
-            velocities[k + 1] = d.qvel[idx.dof[:, :2]]
-            for (a, b), depth in step_contacts.items():
-                contacts.append((k + 1, a, b, depth))
-            gap = positions[k + 1] - w.goals
-            now = gap[:, 0] ** 2 + gap[:, 1] ** 2 <= self.goal_radius**2
-            newly = now & ~arrived
-            arrival[newly] = k + 1
+    def step(self, overrides: Mapping[int, Command] | None = None) -> StepResult:
+        """One control step.
+
+        Args:
+            overrides: agent -> command for that one agent (``PlanarVelocity`` of shape (3,) or
+                (1, 3), or ``PlanarForce`` of shape (2,) or (1, 2)); it replaces the agent's
+                policy, which is not asked for it. Ignored for agents that have arrived.
+
+        Returns:
+            The step's contacts and arrivals, and whether the episode is over.
+        """
+        if self.done or self.truncated:
+            raise ConfigError("the episode is over; reset() it to run again")
+        w = self.world
+        d = w.data
+        idx = w.index
+        k = self.k
+        dt = w.dt
+        rec = self.recorder
+        obs = self.observation()
+        arrived = rec.arrived
+        driver = self.driver
+        external = np.array(sorted(int(a) for a in overrides) if overrides else [], dtype=int)
+        for policy, agents in self.groups:
+            active = agents[~arrived[agents]]
+            if len(external):
+                active = active[~np.isin(active, external)]
+            if len(active) == 0:
+                continue
+            cmd = policy.act(obs, active)
+            info = getattr(policy, "last_info", None)
+            if info:
+                rec.log_info(k, int(agents[0]), info)
+            self._apply(policy.name, cmd, active)
+        for a in external:
+            if not arrived[a]:
+                self._apply("override", _one_agent(overrides[int(a)]), np.array([a]))
+        stopped = np.flatnonzero(arrived)
+        if len(stopped):
+            brake = -w.masses[stopped, None] * rec.velocities[k][stopped] / dt
+            driver.apply_forces(stopped, brake, dt)
+
+        # Physics: substeps, contact scan after each one (cheap when ncon == 0).
+        step_contacts: dict[tuple[int, int], float] = {}
+        tracking = driver.needs_tracking
+        chunk = driver.tracking_steps if tracking else 1
+        done = 0
+        m = w.model
+        while done < w.substeps:
+            h = min(chunk, w.substeps - done)
+            if tracking:  # feedback of actuators tracking velocity targets, every chunk
+                driver.update_tracking()
+            mujoco.mj_step(m, d, nstep=h)
+            done += h
+            if d.ncon:
+                scan_contacts(d, idx.geom_agent, idx.is_wall, step_contacts)
+        self.monitor.check(k + 1, dt)
+        newly = rec.record(k + 1, d.xpos[idx.body, :2], d.qvel[idx.dof[:, :2]], step_contacts)
+        if self.arrival_rule == "leave":
             for a in np.flatnonzero(newly):
                 w.set_collidable(int(a), False)
-            arrived = arrived | now
-            if arrived.all():
-                k += 1
-                break
+        self.k = k + 1
+        contacts = np.array([(a, b, depth) for (a, b), depth in step_contacts.items()],
+                            dtype=float).reshape(-1, 3)
+        return StepResult(self.k, contacts, np.flatnonzero(newly), self.done, self.truncated)
+
+    def _apply(self, name: str, cmd: object, agents: np.ndarray) -> None:
+        w = self.world
+        if isinstance(cmd, PlanarForce):
+            self.driver.apply_forces(agents, np.asarray(cmd.force, float), w.dt)
+        elif isinstance(cmd, PlanarVelocity):
+            vel = np.asarray(cmd.velocity, float)
+            q = w.data.qpos[w.index.qpos[agents]]
+            targets = np.stack(
+                [self._velocity_controller(a).joint_velocities(q[j], vel[j], w.dt)
+                 for j, a in enumerate(agents)]
+            )
+            self.driver.set_velocity_targets(agents, targets)
         else:
-            k = T
-        extras = _collect_infos(infos, k)
-        return Trajectory(
-            positions=positions[: k + 1].copy(),
-            velocities=velocities[: k + 1].copy(),
+            raise ConfigError(f"policy {name!r} returned {type(cmd).__name__}, not a"
+                              " PlanarForce or PlanarVelocity")
+
+    def trajectory(self) -> Trajectory:
+        """The episode so far (the whole episode once done or truncated)."""
+        w, sc = self.world, self.scenario
+        return self.recorder.trajectory(
             starts=w.starts.copy(),
-            goals=w.goals.copy(),
-            dt=dt,
-            arrival_steps=arrival.astype(np.int64),
-            policies=[p.name for p in self.policies],
-            contacts=np.array(contacts, dtype=float).reshape(-1, 4),
+            dt=w.dt,
+            policies=list(self.policy_names),
             arena=w.arena.name,
-            goal_radius=self.goal_radius,
-            seed=self.seed,
+            radii=w.footprint_radii.copy(),
+            outline=w.arena.outline(),
+            seed=sc.seed,
             robots=[r.name for r in w.robots],
-            extras=extras,
+            arrival_rule=self.arrival_rule,
         )
 
-
-def _scan_contacts(
-    d: mujoco.MjData, geom_agent: np.ndarray, is_wall: np.ndarray,
-    out: dict[tuple[int, int], float],
-) -> None:
-    con = d.contact
-    g = np.asarray(con.geom).reshape(-1, 2)
-    depth = -np.asarray(con.dist).reshape(-1)
-    a = geom_agent[g]
-    for (a0, a1), (g0, g1), pen in zip(a, g, depth, strict=True):
-        if a0 >= 0 and a1 >= 0 and a0 != a1:
-            key = (int(min(a0, a1)), int(max(a0, a1)))
-        elif a0 >= 0 and is_wall[g1]:
-            key = (int(a0), -1)
-        elif a1 >= 0 and is_wall[g0]:
-            key = (int(a1), -1)
-        else:
-            continue
-        if pen > out.get(key, -np.inf):
-            out[key] = float(pen)
+    def run(self) -> Trajectory:
+        """Reset and run the whole episode; returns its trajectory."""
+        self.reset()
+        while not (self.done or self.truncated):
+            self.step()
+        return self.trajectory()
 
 
-def _collect_infos(infos: dict[str, list], n_steps: int) -> dict[str, np.ndarray]:
-    """Per-step policy diagnostics as arrays (steps without a value are NaN-filled)."""
-    out: dict[str, np.ndarray] = {}
-    for key, values in infos.items():
-        values = values[:n_steps]
-        sample = next((v for v in values if v is not None), None)
-        if sample is None:
-            continue
-        shape = np.shape(sample)
-        arr = np.full((n_steps, *shape), np.nan)
-        for t, v in enumerate(values):
-            if v is not None:
-                arr[t] = v
-        out[key] = arr
-    return out
+def _one_agent(cmd: Command) -> Command:
+    """An override for one agent with its leading agent axis, (1, 3) or (1, 2)."""
+    if isinstance(cmd, PlanarVelocity):
+        v = np.asarray(cmd.velocity, float).reshape(-1)
+        if v.shape != (3,) or not np.isfinite(v).all():
+            raise ConfigError(f"a velocity override needs 3 finite numbers (vx, vy, wz), got"
+                              f" {np.asarray(cmd.velocity).tolist()}")
+        return PlanarVelocity(v[None])
+    if isinstance(cmd, PlanarForce):
+        f = np.asarray(cmd.force, float).reshape(-1)
+        if f.shape != (2,) or not np.isfinite(f).all():
+            raise ConfigError(f"a force override needs 2 finite numbers (fx, fy), got"
+                              f" {np.asarray(cmd.force).tolist()}")
+        return PlanarForce(f[None])
+    raise ConfigError(f"an override must be a PlanarVelocity or PlanarForce, got"
+                      f" {type(cmd).__name__}")
 
 
 _WORLDS: dict[tuple, World] = {}
 _MAX_CACHED_WORLDS = 8
 
 
-def world_for(scenario: Scenario, robots: Sequence[RobotSpec]) -> World:
+def world_for(scenario: Scenario, robots: Sequence[RobotSpec], *,
+              colours: np.ndarray | None = None, dt: float | None = None,
+              physics_timestep: float | None = None) -> World:
     """A compiled world for the scenario, reused across scenarios of the same arena and robots.
 
     Composing and compiling MJCF costs far more than a whole social-force episode, so worlds are
-    cached per (arena, robots) and moved to each scenario's starts with ``World.place``.
+    cached per (arena, robots, colours, timing, goal radius) and moved to each scenario's starts
+    with ``World.place``. A cached world is shared: one episode at a time.
     """
-    key = (scenario.arena, tuple(r.path for r in robots))
+    from scn_mujoco.constants import DT, PHYSICS_TIMESTEP
+
+    dt = DT if dt is None else dt
+    physics_timestep = PHYSICS_TIMESTEP if physics_timestep is None else physics_timestep
+    key = (scenario.arena, tuple(r.path for r in robots),
+           None if colours is None else np.asarray(colours, float).tobytes(),
+           dt, physics_timestep, scenario.goal_radius)
     world = _WORLDS.get(key)
     if world is None:
         if len(_WORLDS) >= _MAX_CACHED_WORLDS:
             _WORLDS.pop(next(iter(_WORLDS)))
-        world = World(scenario.arena, list(robots), scenario.starts, scenario.goals)
+        world = World(scenario.arena, list(robots), scenario.starts, scenario.goals,
+                      colours=colours, dt=dt, physics_timestep=physics_timestep,
+                      goal_radius=scenario.goal_radius)
         _WORLDS[key] = world
     else:
         world.place(scenario.starts, scenario.goals)
@@ -262,9 +334,8 @@ def simulate(
     robots: Sequence[RobotSpec],
     *,
     max_steps: int | None = None,
+    arrival: str = "leave",
 ) -> Trajectory:
     """Run one episode of ``scenario`` (on a cached world, see :func:`world_for`)."""
     world = world_for(scenario, robots)
-    sim = Simulator(world, policies, goal_radius=scenario.goal_radius, max_steps=max_steps,
-                    seed=scenario.seed)
-    return sim.run()
+    return Simulator(world, policies, scenario, max_steps=max_steps, arrival=arrival).run()

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -12,6 +10,13 @@ from typing import Any
 import numpy as np
 
 from scn_mujoco.errors import ScnError
+from scn_mujoco.io import save_npz_atomic
+
+__all__ = ["ARRIVAL_RULES", "Trajectory", "save_npz_atomic"]
+
+#: What arrived agents do: ``leave`` the scene (stop colliding, nobody reacts to them) or
+#: ``stay`` as parked obstacles (they brake to rest, keep colliding and repelling).
+ARRIVAL_RULES = ("leave", "stay")
 
 
 @dataclasses.dataclass
@@ -30,6 +35,14 @@ class Trajectory:
             deepest penetration [m]) for every control step k (1-based: during step k-1 -> k) in
             which the pair touched. One row per pair and step.
         arena: arena name.
+        goal_radius: arrival radius [m].
+        radii: footprint radius per agent, shape (n,) [m] (NaN for files written before
+            trajectories stored them).
+        outline: the arena's inner wall outline as a closed polyline, shape (k, 2) [m]
+            (empty for older files).
+        seed: scenario seed (None: not from a seed).
+        robots: robot name per agent.
+        arrival_rule: what arrived agents did (:data:`ARRIVAL_RULES`).
         extras: per-step diagnostics of policies (e.g. the SCN agent's chosen action, cost terms
             and entropy), arrays keyed by name.
     """
@@ -44,8 +57,11 @@ class Trajectory:
     contacts: np.ndarray
     arena: str
     goal_radius: float
+    radii: np.ndarray
+    outline: np.ndarray
     seed: int | None = None
     robots: list[str] = dataclasses.field(default_factory=list)
+    arrival_rule: str = "leave"
     extras: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     @property
@@ -80,6 +96,7 @@ class Trajectory:
             starts=self.starts[keep],
             goals=self.goals[keep],
             arrival_steps=self.arrival_steps[keep],
+            radii=self.radii[keep],
             policies=[self.policies[i] for i in keep],
             robots=[self.robots[i] for i in keep] if self.robots else [],
             contacts=c,
@@ -99,6 +116,9 @@ class Trajectory:
             "contacts": self.contacts,
             "arena": np.array(self.arena),
             "goal_radius": np.float64(self.goal_radius),
+            "radii": np.asarray(self.radii, dtype=np.float64),
+            "outline": np.asarray(self.outline, dtype=np.float64).reshape(-1, 2),
+            "arrival_rule": np.array(self.arrival_rule),
             "seed": np.int64(-1 if self.seed is None else self.seed),
         }
         for key, value in self.extras.items():
@@ -107,13 +127,14 @@ class Trajectory:
 
     def save(self, path: str | Path) -> None:
         """Write an .npz atomically (a temporary file renamed into place)."""
-        save_npz_atomic(path, self.to_arrays())
+        save_npz_atomic(path, self.to_arrays(), what="trajectory")
 
     @staticmethod
     def from_arrays(arrays: Mapping[str, np.ndarray], prefix: str = "") -> Trajectory:
         """Inverse of :meth:`to_arrays` for the keys starting with ``prefix``."""
         z = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
         seed = int(z["seed"])
+        n = np.asarray(z["positions"]).shape[1]
         return Trajectory(
             positions=np.asarray(z["positions"]),
             velocities=np.asarray(z["velocities"]),
@@ -125,8 +146,12 @@ class Trajectory:
             contacts=np.asarray(z["contacts"]).reshape(-1, 4),
             arena=str(z["arena"]),
             goal_radius=float(z["goal_radius"]),
+            radii=np.asarray(z["radii"]) if "radii" in z else np.full(n, np.nan),
+            outline=np.asarray(z["outline"]).reshape(-1, 2) if "outline" in z
+            else np.empty((0, 2)),
             seed=None if seed < 0 else seed,
             robots=[str(r) for r in z["robots"]],
+            arrival_rule=str(z["arrival_rule"]) if "arrival_rule" in z else "leave",
             extras={k[6:]: np.asarray(v) for k, v in z.items() if k.startswith("extra_")},
         )
 
@@ -137,19 +162,3 @@ class Trajectory:
                 return Trajectory.from_arrays({k: z[k] for k in z.files})
         except (OSError, KeyError, ValueError) as exc:
             raise ScnError(f"cannot read trajectory {path}: {exc}") from None
-
-
-def save_npz_atomic(path: str | Path, arrays: dict[str, Any]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

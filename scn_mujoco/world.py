@@ -15,7 +15,7 @@ import numpy as np
 from dm_control import mjcf
 
 from scn_mujoco.arenas import Arena
-from scn_mujoco.constants import DT, PHYSICS_TIMESTEP
+from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP
 from scn_mujoco.errors import ConfigError, RobotContractError
 from scn_mujoco.robots import RobotSpec
 
@@ -69,6 +69,7 @@ class World:
         colours: optional (n, 4) RGBA per agent.
         physics_timestep: MuJoCo timestep [s]; ``dt`` / ``physics_timestep`` must be an integer.
         dt: control step [s].
+        goal_radius: radius of the drawn goal markers [m] (the arrival radius).
     """
 
     def __init__(
@@ -81,6 +82,7 @@ class World:
         colours: np.ndarray | None = None,
         physics_timestep: float = PHYSICS_TIMESTEP,
         dt: float = DT,
+        goal_radius: float = GOAL_RADIUS,
     ) -> None:
         starts = np.asarray(starts, dtype=float)
         goals = np.asarray(goals, dtype=float)
@@ -102,6 +104,7 @@ class World:
         self.goals = goals
         self.dt = dt
         self.physics_timestep = physics_timestep
+        self.goal_radius = float(goal_radius)
         self.substeps = int(round(ratio))
         self.colours = np.array(
             colours if colours is not None else [agent_colour(i) for i in range(n)], dtype=float
@@ -162,7 +165,7 @@ class World:
                 "geom",
                 name=f"goal{i}",
                 type="cylinder",
-                size=[0.3, 0.002],
+                size=[self.goal_radius, 0.002],
                 pos=[0.0, 0.0, 0.002],
                 rgba=[colour[0], colour[1], colour[2], 0.35],
                 contype=0,
@@ -203,9 +206,10 @@ class World:
                 a = body_agent[p]
             body_agent[b] = a
         geom_agent[:] = body_agent[m.geom_bodyid]
-        names = [m.geom(g).name for g in range(m.ngeom)]
+        wall_names = set(self.arena.wall_names)
         walls = np.array(
-            [g for g, nm in enumerate(names) if nm.startswith("wall") and m.geom_bodyid[g] == 0],
+            [g for g in range(m.ngeom)
+             if m.geom(g).name in wall_names and m.geom_bodyid[g] == 0],
             dtype=np.int64,
         )
         is_wall = np.zeros(m.ngeom, dtype=bool)

@@ -35,8 +35,7 @@ def _episode() -> tuple[Trajectory, World]:
     robots = [load_robot("disc")] * 4
     world = World(arena, robots, scenario.starts, scenario.goals)
     policies = make_policies(["sf"] * 4, scenario, robots)
-    traj = Simulator(world, policies, goal_radius=scenario.goal_radius,
-                     seed=scenario.seed).run()
+    traj = Simulator(world, policies, scenario).run()
     return traj, world
 
 

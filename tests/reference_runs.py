@@ -28,22 +28,14 @@ EXTRA_KEYS = ("chosen_action", "entropy", "fallback")
 
 def run_episode_arrays(name: str) -> dict[str, np.ndarray]:
     """The arrays of one reference episode, computed by the current code."""
-    from scn_mujoco.arenas import make_arena
-    from scn_mujoco.policies import make_policies
-    from scn_mujoco.robots import load_robot
-    from scn_mujoco.scenarios import scenario_from_seed
-    from scn_mujoco.sim import Simulator
-    from scn_mujoco.world import World
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import run_episode
 
-    arena_name, policies, seed, max_steps = EPISODES[name]
-    names = policies.split(",")
-    arena = make_arena(arena_name)
-    scenario = scenario_from_seed(arena, len(names), seed)
-    robots = [load_robot("disc")] * len(names)
-    world = World(arena, robots, scenario.starts, scenario.goals)
-    pols = make_policies(names, scenario, robots)
-    traj = Simulator(world, pols, goal_radius=scenario.goal_radius, max_steps=max_steps,
-                     seed=seed).run()
+    arena, policies, seed, max_steps = EPISODES[name]
+    names = tuple(policies.split(","))
+    cfg = RunConfig(arena=arena, n_agents=len(names), policies=names, seed=seed,
+                    max_steps=max_steps)
+    traj = run_episode(cfg)
     out = {
         "positions": traj.positions,
         "velocities": traj.velocities,

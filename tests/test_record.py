@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from scn_mujoco.arenas import make_arena
 from scn_mujoco.errors import ScnError
 from scn_mujoco.record import _braid_words, write_recording
 from scn_mujoco.trajectory import Trajectory
@@ -37,6 +38,8 @@ def crossing_trajectory(extras: dict | None = None) -> Trajectory:
         contacts=np.array([[10.0, 0.0, 1.0, 0.004], [12.0, 1.0, -1.0, 0.001]]),
         arena="atrium",
         goal_radius=0.3,
+        radii=np.array([0.25, 0.3]),
+        outline=make_arena("atrium").outline(),
         seed=0,
         robots=["disc", "disc"],
         extras=extras or {},

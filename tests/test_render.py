@@ -36,8 +36,7 @@ def hallway_run() -> tuple[Trajectory, World]:
     robots = [load_robot("disc")] * 2
     world = World(arena, robots, scenario.starts, scenario.goals)
     policies = make_policies(["sf", "sf"], scenario, robots)
-    traj = Simulator(world, policies, goal_radius=scenario.goal_radius, max_steps=STEPS,
-                     seed=3).run()
+    traj = Simulator(world, policies, scenario, max_steps=STEPS).run()
     assert traj.n_steps == STEPS
     return traj, world
 
@@ -223,8 +222,10 @@ def test_robot_with_only_hidden_group_geoms_is_drawn(tmp_path: Path) -> None:
     arena = make_arena("hallway")
     robot = load_robot(xml)
     world = World(arena, [robot], np.array([[0.0, 0.0]]), np.array([[3.0, 0.0]]))
-    traj = Simulator(world, make_policies(["sf"], scenario_from_seed(arena, 1, 0), [robot]),
-                     goal_radius=0.3, max_steps=1).run()
+    scenario = dataclasses.replace(scenario_from_seed(arena, 1, 0), starts=world.starts,
+                                   goals=world.goals)
+    traj = Simulator(world, make_policies(["sf"], scenario, [robot]), scenario,
+                     max_steps=1).run()
     with Replay(traj, world, width=W, height=H, labels=False) as replay:
         frame = replay.render(0.0).astype(float)
     magenta = np.abs(frame - [230, 25, 230]).max(axis=2) < 50

@@ -138,9 +138,10 @@ def test_custom_robot_reaches_goal_with_straight_policy(case: str, tmp_path: Pat
     robot = write_custom(case, tmp_path)
     arena = make_arena("hallway")
     world = World(arena, [robot], START[None], GOAL[None])
-    scenario = scenario_from_seed(arena, 1, 0)
+    scenario = dataclasses.replace(scenario_from_seed(arena, 1, 0), starts=START[None],
+                                   goals=GOAL[None])
     policies = make_policies(["straight"], scenario, [robot])
-    traj = Simulator(world, policies, goal_radius=0.3, max_steps=60).run()
+    traj = Simulator(world, policies, scenario, max_steps=60).run()
     assert traj.arrival_steps[0] > 0
     assert np.linalg.norm(traj.positions[-1, 0] - GOAL) <= 0.3
     # 8 m at 1.2 m/s is 6.7 s = 34 steps; allow the controller 25 % for acceleration.
@@ -167,8 +168,7 @@ def test_custom_robot_reaches_goal_with_scn_planner(tmp_path: Path) -> None:
     planner = scn.SCNPlanner(0, scenario, robots, model)  # untrained: E(a) leads it home
     sf = make_policies(["sf", "sf"], scenario, robots)[1]
     world = World(arena, robots, starts, goals)
-    traj = Simulator(world, [planner, sf], goal_radius=scenario.goal_radius,
-                     max_steps=40).run()
+    traj = Simulator(world, [planner, sf], scenario, max_steps=40).run()
     assert traj.arrival_steps[0] > 0, traj.positions[-1]
     assert "entropy" in traj.extras  # the planner ran (not only its social-force warm-up)
 

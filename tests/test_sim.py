@@ -145,7 +145,8 @@ def test_velocity_controller_tracks_command_within_5_percent() -> None:
     command = np.array([0.8, -0.6, 0.5])
     for robot in (DISC, load_robot("square")):
         world = World(arena, [robot], np.array([[-5.0, 0.0]]), np.array([[5.0, 0.0]]))
-        tr = Simulator(world, [_Constant(command)], goal_radius=0.3, max_steps=5).run()
+        scenario = Scenario(arena, world.starts, world.goals, (SocialForceParams(),))
+        tr = Simulator(world, [_Constant(command)], scenario, max_steps=5).run()
         v = tr.velocities[-1, 0]
         assert np.linalg.norm(v - command[:2]) <= 0.05 * np.linalg.norm(command[:2]), robot.name
         assert abs(world.yaw_rates()[0] - command[2]) <= 0.05 * command[2]

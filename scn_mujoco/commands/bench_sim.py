@@ -52,7 +52,7 @@ def run_episode(world: World, sc: Scenario, n: int) -> Trajectory:
     """One social-force episode of ``sc`` on ``world`` (the subject's unit of work)."""
     world.place(sc.starts, sc.goals)
     sf = SocialForce(world.arena, list(sc.sf_params))
-    return Simulator(world, [sf] * n, goal_radius=sc.goal_radius, seed=sc.seed).run()
+    return Simulator(world, [sf] * n, sc).run()
 
 
 def record(world: World, sc: Scenario, n: int) -> tuple[Recording, Trajectory]:

@@ -1,9 +1,9 @@
 """``scn-mujoco demo``: the main job on the shipped defaults, with every output written.
 
 One atrium scenario with 1 SCN robot and 3 social-force agents (the shipped model for n = 4),
-run through ``scn-mujoco run``'s own code path (:func:`scn_mujoco.commands.run.execute`) with
-a video and a rerun recording: DIR/video.mp4, DIR/run.rrd, DIR/metrics.json and
-DIR/trajectory.npz.
+built from :func:`scn_mujoco.config.demo_config` and run through ``scn-mujoco run``'s own code
+path (:func:`scn_mujoco.commands.run.execute_episode`) with a video and a rerun recording:
+DIR/video.mp4, DIR/run.rrd, DIR/metrics.json and DIR/trajectory.npz.
 """
 
 from __future__ import annotations
@@ -11,9 +11,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from scn_mujoco.commands.run import add_scenario_arguments, execute
+from scn_mujoco.commands.run import execute_episode, video_options
+from scn_mujoco.config import DEMO_POLICIES, RunConfig, demo_config, policies_from_text
+from scn_mujoco.episode import build_episode
 
-DEMO_POLICY = "scn,sf,sf,sf"
+DEMO_POLICY = ",".join(DEMO_POLICIES)
 DEMO_OUT = "scn-demo"
 
 
@@ -34,28 +36,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=handle)
 
 
-def run_arguments(args: argparse.Namespace) -> argparse.Namespace:
-    """The ``run`` options of the demo: run's own defaults, overridden by the demo's choices."""
-    parser = argparse.ArgumentParser(add_help=False)
-    add_scenario_arguments(parser, policy_default=DEMO_POLICY)
-    run_args = parser.parse_args([])
-    out = Path(args.out)
-    run_args.arena = "atrium"
-    run_args.agents = 4
-    run_args.policy = args.policy
-    run_args.seed = args.seed
-    run_args.size = args.size
-    run_args.fps = args.fps
-    run_args.camera = "top"
-    run_args.video = str(out / "video.mp4")
-    run_args.rerun = str(out / "run.rrd")
-    return run_args
+def config(args: argparse.Namespace) -> RunConfig:
+    """The demo's RunConfig: :func:`~scn_mujoco.config.demo_config` with the given seed."""
+    return demo_config(args.seed, policies=policies_from_text(args.policy))
 
 
 def handle(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    run_args = run_arguments(args)
-    _, metrics = execute(run_args, out)
+    episode = build_episode(config(args))
+    video = video_options(args.size, args.fps, "top")
+    _, metrics = execute_episode(episode, out, video=video, video_path=str(out / "video.mp4"),
+                                 rerun_path=str(out / "run.rrd"))
     video = metrics.get("video", {})
     print(f"demo written to {out}/:")
     print(f"  video.mp4       {video.get('frames', '?')} frames at {video.get('fps', '?')} fps"

@@ -3,30 +3,26 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from scn_mujoco.arenas import ARENAS, make_arena
+from scn_mujoco.arenas import ARENAS
+from scn_mujoco.config import RunConfig, policies_from_text
+from scn_mujoco.episode import Episode, build_episode
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
-from scn_mujoco.policies import make_policies, parse_policies
-from scn_mujoco.robots import load_robot
-from scn_mujoco.scenarios import scenario_from_seed
-from scn_mujoco.sim import Simulator
-from scn_mujoco.trajectory import Trajectory
-from scn_mujoco.world import SCN_COLOUR, World, agent_colour
+from scn_mujoco.policies import policy_help
+from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -> None:
     p.add_argument("--arena", default="atrium", help=f"one of {', '.join(ARENAS)}")
     p.add_argument("--agents", type=int, default=4, help="number of agents (default 4)")
     p.add_argument("--policy", default=policy_default,
-                   help="one policy for all agents or one per agent: sf, straight, scn"
-                        f" (default {policy_default})")
+                   help="one policy for all agents or one per agent, comma-separated:"
+                        f" {policy_help()} (default {policy_default})")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     p.add_argument("--robot", default="disc",
                    help="robot of the planning agents (scn/straight), a shipped name (disc,"
@@ -36,6 +32,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -
                    help="time limit in control steps of 0.2 s (default 300 = 60 s)")
     p.add_argument("--checkpoint", default=None,
                    help="SCN model checkpoint (default: the shipped one for --agents)")
+    p.add_argument("--arrived", default="leave", choices=ARRIVAL_RULES,
+                   help="what arrived robots do: leave the scene (default) or stay as parked"
+                        " obstacles (colliding and repelling, braking to rest)")
     p.add_argument("--video", default=None, help="write an mp4 of the run to this path")
     p.add_argument("--camera", default="top", choices=("top", "perspective"))
     p.add_argument("--fps", type=int, default=None,
@@ -52,70 +51,84 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=handle)
 
 
-def prepare(args: argparse.Namespace):
-    """Validate everything and build the scenario, robots, world and policies (writes nothing)."""
+def run_config(args: argparse.Namespace) -> RunConfig:
+    """The RunConfig of ``run``'s (or ``demo``'s) arguments (validated, nothing built)."""
     if args.agents <= 0:
         raise ConfigError(f"--agents must be positive, got {args.agents}")
     if args.max_steps is not None and args.max_steps <= 0:
         raise ConfigError(f"--max-steps must be positive, got {args.max_steps}")
-    arena = make_arena(args.arena)
-    names = parse_policies(args.policy, args.agents)
-    planner_robot = load_robot(args.robot)
-    if args.crowd_robot is not None:
-        crowd_robot = load_robot(args.crowd_robot)
-    elif all(n == "sf" for n in names):
-        crowd_robot = planner_robot
-    else:
-        crowd_robot = load_robot("disc")
-    robots = [crowd_robot if n == "sf" else planner_robot for n in names]
-    scenario = scenario_from_seed(arena, args.agents, args.seed)
-    colours = np.array([SCN_COLOUR if n == "scn" else agent_colour(i) for i, n in enumerate(names)])
-    world = World(arena, robots, scenario.starts, scenario.goals, colours=colours)
-    policies = make_policies(names, scenario, robots, checkpoint=args.checkpoint)
+    return RunConfig(
+        arena=args.arena,
+        n_agents=args.agents,
+        policies=policies_from_text(args.policy),
+        robot=args.robot,
+        crowd_robot=args.crowd_robot,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        checkpoint=args.checkpoint,
+        arrival=getattr(args, "arrived", "leave"),
+    )
+
+
+def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
+    """Validate everything and build the episode and video options (writes nothing)."""
+    episode = build_episode(run_config(args))
     video = _video_options(args) if args.video else None
-    return scenario, robots, world, policies, video
+    return episode, video
 
 
-def _video_options(args: argparse.Namespace) -> dict:
+def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
+    """Validated video options (``--size WxH``, ``--fps``, ``--camera``); checks the GL platform."""
     try:
-        w, h = (int(v) for v in args.size.lower().split("x"))
+        w, h = (int(v) for v in size.lower().split("x"))
     except ValueError:
-        raise ConfigError(f"--size must look like 640x480, got {args.size!r}") from None
+        raise ConfigError(f"--size must look like 640x480, got {size!r}") from None
     if w <= 0 or h <= 0 or w > 4096 or h > 4096:
-        raise ConfigError(f"--size out of range: {args.size}")
-    if args.fps is not None and args.fps <= 0:
-        raise ConfigError(f"--fps must be positive, got {args.fps}")
+        raise ConfigError(f"--size out of range: {size}")
+    if fps is not None and fps <= 0:
+        raise ConfigError(f"--fps must be positive, got {fps}")
     from scn_mujoco.render import check_gl
 
     check_gl()
-    return {"width": w, "height": h, "camera": args.camera, "fps": args.fps}
+    return {"width": w, "height": h, "camera": camera, "fps": fps}
+
+
+def _video_options(args: argparse.Namespace) -> dict:
+    return video_options(args.size, args.fps, args.camera)
 
 
 def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tuple[Trajectory, dict]:
-    scenario, robots, world, policies, video = prepare(args)
+    """``run``: build from the arguments, simulate, write every output under ``out``."""
+    episode, video = prepare(args)
+    return execute_episode(episode, out, video=video, video_path=args.video,
+                           rerun_path=args.rerun, quiet=quiet)
+
+
+def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
+                    video_path: str | None = None, rerun_path: str | None = None,
+                    quiet: bool = False) -> tuple[Trajectory, dict]:
+    """Run a built episode and write DIR/trajectory.npz, DIR/metrics.json and, when asked, the
+    video and the rerun recording; returns the trajectory and the metrics."""
     t0 = time.perf_counter()
-    traj = Simulator(world, policies, goal_radius=scenario.goal_radius,
-                     max_steps=args.max_steps, seed=scenario.seed).run()
+    traj = episode.run()
     wall = time.perf_counter() - t0
     metrics = episode_metrics(traj)
     metrics["wall_time_s"] = wall
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    if video is not None:
+    if video is not None and video_path:
         from scn_mujoco.render import write_video
 
-        stats = write_video(traj, world, args.video, **video)
+        stats = write_video(traj, episode.world, video_path, **video)
         metrics["video"] = stats
-        written.append(args.video)
-    if args.rerun:
+        written.append(video_path)
+    if rerun_path:
         from scn_mujoco.record import write_recording
 
-        write_recording(traj, args.rerun)
-        written.append(args.rerun)
+        write_recording(traj, rerun_path)
+        written.append(rerun_path)
     traj.save(out / "trajectory.npz")
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2))
-    tmp.replace(out / "metrics.json")
+    write_json_atomic(out / "metrics.json", metrics, what="metrics")
     if not quiet:
         _summary(traj, metrics, wall, out, written)
     return traj, metrics

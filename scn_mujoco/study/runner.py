@@ -21,7 +21,6 @@ import sys
 import time
 import zipfile
 from collections.abc import Iterator
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -66,47 +65,27 @@ def result_path(out: Path, n: int, index: int) -> Path:
     return out / "runs" / f"n{n}" / f"scenario_{index:03d}.npz"
 
 
-@lru_cache(maxsize=4)
-def _robot(name: str) -> Any:
-    from scn_mujoco.robots import load_robot
-
-    return load_robot(name)
-
-
-@lru_cache(maxsize=8)
-def _model(path: str, n: int) -> Any:
-    from scn_mujoco.training.checkpoint import load_checkpoint
-
-    model, _ = load_checkpoint(path, expect_n=n, expect_action=True)
-    return model
-
-
 def simulate_scenario(task: ScenarioTask) -> dict[str, Trajectory]:
     """Simulate the ``full``, ``scn`` and ``reduced`` experiments of one scenario.
 
     Returns:
         role -> Trajectory (the ``reduced`` one has n - 1 agents).
     """
-    from scn_mujoco.arenas import make_arena
-    from scn_mujoco.controllers.scn import SCNPlanner
-    from scn_mujoco.controllers.social_force import SocialForce
-    from scn_mujoco.scenarios import scenario_from_seed
-    from scn_mujoco.sim import simulate
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import build_episode, make_scenario
 
-    arena = make_arena(task.arena)
-    scenario = scenario_from_seed(arena, task.n, scenario_seed(task.seed, task.n, task.index))
-    robot = _robot(task.robot)
-    robots = [robot] * task.n
+    n = task.n
+    full = RunConfig(arena=task.arena, n_agents=n, policies=("sf",), robots=(task.robot,) * n,
+                     seed=scenario_seed(task.seed, n, task.index), max_steps=task.max_steps,
+                     checkpoint=task.checkpoint)
+    scenario = make_scenario(full)
     out: dict[str, Trajectory] = {}
-    sf = SocialForce(arena, list(scenario.sf_params))
-    out["full"] = simulate(scenario, [sf] * task.n, robots, max_steps=task.max_steps)
-    planner = SCNPlanner(0, scenario, robots, _model(task.checkpoint, task.n))
-    sf = SocialForce(arena, list(scenario.sf_params))
-    out["scn"] = simulate(scenario, [planner] + [sf] * (task.n - 1), robots,
-                          max_steps=task.max_steps)
-    reduced = scenario.without(0)
-    sf = SocialForce(arena, list(reduced.sf_params))
-    out["reduced"] = simulate(reduced, [sf] * (task.n - 1), robots[1:], max_steps=task.max_steps)
+    out["full"] = build_episode(full, scenario=scenario, reuse_world=True).run()
+    scn = full.replace(policies=("scn",) + ("sf",) * (n - 1))
+    out["scn"] = build_episode(scn, scenario=scenario, reuse_world=True).run()
+    reduced = full.replace(n_agents=n - 1, robots=(task.robot,) * (n - 1))
+    out["reduced"] = build_episode(reduced, scenario=scenario.without(0),
+                                   reuse_world=True).run()
     return out
 
 

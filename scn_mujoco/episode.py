@@ -1,0 +1,180 @@
+"""build_episode: the one assembly of a run, from a RunConfig to a steppable Episode.
+
+Every entry point (``run``, ``demo``, ``bench``, the study runner, the environments) builds its
+run here: arena -> scenario (from the seed) -> robots -> world -> policies (registry) ->
+:class:`~scn_mujoco.sim.Simulator`. Everything that can be refused (names, robot files,
+checkpoints, options) is refused here, before any simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from functools import lru_cache
+
+import numpy as np
+
+from scn_mujoco.arenas import Arena, make_arena
+from scn_mujoco.config import RunConfig
+from scn_mujoco.controllers.base import Command, Observation, Policy
+from scn_mujoco.policies import agent_colours, make_policies, parse_policies, policy_role
+from scn_mujoco.robots import RobotSpec, load_robot
+from scn_mujoco.scenarios import Scenario, scenario_from_seed
+from scn_mujoco.sim import Simulator, StepResult, world_for
+from scn_mujoco.trajectory import Trajectory
+from scn_mujoco.world import World
+
+
+@lru_cache(maxsize=16)
+def _robot(name: str) -> RobotSpec:
+    return load_robot(name)
+
+
+def resolve_robots(config: RunConfig, names: list[str] | tuple[str, ...]) -> list[RobotSpec]:
+    """One robot per agent: ``config.robots``, else the planner robot for planner policies and
+    the crowd robot for crowd policies (see :class:`~scn_mujoco.config.RunConfig`)."""
+    if config.robots is not None:
+        return [_robot(r) for r in config.robots]
+    roles = [policy_role(n) for n in names]
+    planner = _robot(config.robot)
+    if config.crowd_robot is not None:
+        crowd = _robot(config.crowd_robot)
+    elif all(r == "crowd" for r in roles):
+        crowd = planner
+    else:
+        crowd = _robot("disc")
+    return [crowd if r == "crowd" else planner for r in roles]
+
+
+def make_scenario(config: RunConfig, arena: Arena | None = None) -> Scenario:
+    """The scenario the config's seed determines (with the config's goal radius)."""
+    arena = arena if arena is not None else make_arena(config.arena, **config.arena_sizes)
+    scenario = scenario_from_seed(arena, config.n_agents, config.seed,
+                                  variation=config.variation)
+    if scenario.goal_radius != config.goal_radius:
+        scenario = dataclasses.replace(scenario, goal_radius=config.goal_radius)
+    return scenario
+
+
+@dataclasses.dataclass
+class Episode:
+    """An assembled run: use :meth:`run`, or :meth:`reset` / :meth:`step` for control.
+
+    Attributes:
+        config: what was asked for.
+        scenario: starts, goals, social-force parameters, seed.
+        robots: one RobotSpec per agent.
+        names: policy name per agent (registry names or import paths).
+        world: the compiled scene.
+        policies: one policy object per agent (shared instances repeat).
+        simulator: the loop.
+    """
+
+    config: RunConfig
+    scenario: Scenario
+    robots: list[RobotSpec]
+    names: list[str]
+    world: World
+    policies: list[Policy]
+    simulator: Simulator
+
+    @property
+    def n_agents(self) -> int:
+        return self.scenario.n_agents
+
+    @property
+    def done(self) -> bool:
+        """Every agent has arrived."""
+        return self.simulator.done
+
+    @property
+    def truncated(self) -> bool:
+        """The time limit was reached first."""
+        return self.simulator.truncated
+
+    @property
+    def step_index(self) -> int:
+        """Control steps taken since the reset."""
+        return self.simulator.k
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """Whether each agent has arrived, shape (n,)."""
+        return self.simulator.arrived
+
+    def reset(self) -> Observation:
+        """Restart the scenario with fresh policies (planner state cleared); the first
+        observation."""
+        self.policies = make_policies(self.names, self.scenario, self.robots,
+                                      checkpoint=self.config.checkpoint,
+                                      options=self.config.options, dt=self.config.dt)
+        self.simulator = _simulator(self.config, self.world, self.policies, self.scenario,
+                                    self.names)
+        return self.simulator.reset()
+
+    def observation(self) -> Observation:
+        """The scene at the current step."""
+        return self.simulator.observation()
+
+    def step(self, overrides: Mapping[int, Command] | None = None) -> StepResult:
+        """One control step; ``overrides`` replace the policy command of the given agents."""
+        return self.simulator.step(overrides)
+
+    def trajectory(self) -> Trajectory:
+        """The record so far."""
+        return self.simulator.trajectory()
+
+    def run(self) -> Trajectory:
+        """The whole episode from its start (the first run uses the policies as built)."""
+        return self.simulator.run()
+
+
+def _simulator(config: RunConfig, world: World, policies: list[Policy], scenario: Scenario,
+               names: list[str]) -> Simulator:
+    return Simulator(world, policies, scenario, max_steps=config.steps, arrival=config.arrival,
+                     policy_names=[p.name for p in policies])
+
+
+def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
+                  reuse_world: bool = False) -> Episode:
+    """Assemble the run ``config`` describes.
+
+    Args:
+        config: the run.
+        scenario: use this scenario instead of the one ``config.seed`` determines (e.g. the
+            study's reduced scene); ``config.n_agents`` must match it.
+        reuse_world: take the compiled world from the process-wide cache (one live episode per
+            arena and robots at a time; for loops over many episodes), instead of compiling a
+            private one.
+
+    Raises:
+        ConfigError, ScenarioError, RobotContractError, CheckpointError: the config cannot run
+            (nothing has been simulated).
+    """
+    names = parse_policies(config.policies, config.n_agents)
+    arena = make_arena(config.arena, **config.arena_sizes)
+    if scenario is None:
+        scenario = make_scenario(config, arena)
+    elif scenario.n_agents != config.n_agents:
+        from scn_mujoco.errors import ConfigError
+
+        raise ConfigError(f"a scenario of {scenario.n_agents} agents given for a config of"
+                          f" {config.n_agents}")
+    robots = resolve_robots(config, names)
+    colours = agent_colours(names)
+    if reuse_world:
+        world = world_for(scenario, robots, colours=colours, dt=config.dt,
+                          physics_timestep=config.physics_timestep)
+    else:
+        world = World(scenario.arena, robots, scenario.starts, scenario.goals, colours=colours,
+                      dt=config.dt, physics_timestep=config.physics_timestep,
+                      goal_radius=scenario.goal_radius)
+    policies = make_policies(names, scenario, robots, checkpoint=config.checkpoint,
+                             options=config.options, dt=config.dt)
+    sim = _simulator(config, world, policies, scenario, names)
+    return Episode(config, scenario, robots, names, world, policies, sim)
+
+
+def run_episode(config: RunConfig, *, scenario: Scenario | None = None) -> Trajectory:
+    """Build and run one episode; returns its trajectory."""
+    return build_episode(config, scenario=scenario).run()

@@ -1,0 +1,143 @@
+"""One atomic-write helper for every output file: temp file, fsync, verify, rename.
+
+:func:`atomic_write` writes through a temporary file in the target's own folder (so the final
+``os.replace`` is atomic on the same file system), flushes and fsyncs it, runs an optional
+``verify`` callback on it, gives it the permissions a plain ``open(path, "w")`` would (0666 minus
+the umask, i.e. 0644 normally; ``tempfile.mkstemp`` makes 0600 files), and renames it into place.
+On any failure the temporary file is removed and the target is untouched: a file that exists
+under its final name is complete.
+
+The temporary name is ``.{name}.{random}.tmp{suffix}`` (hidden, and it keeps the target's
+suffix, which writers such as ``numpy.savez`` or ffmpeg look at).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scn_mujoco.errors import OutputError
+
+#: Marker in every temporary file's name (``*.tmp*`` globs find leftovers of killed writers).
+TEMP_MARK = ".tmp"
+
+
+def current_umask() -> int:
+    """The process umask (read from /proc where possible; ``os.umask`` round trip otherwise)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def temp_path_for(path: Path) -> Path:
+    """A fresh, empty temporary file beside ``path`` (created, so the name is reserved)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_MARK + path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # some file systems refuse fsync on directories
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(
+    path: str | Path,
+    write: Callable[[Path], Any],
+    *,
+    verify: Callable[[Path], Any] | None = None,
+    what: str = "file",
+) -> Path:
+    """Write ``path`` atomically.
+
+    Args:
+        path: the final file (parent folders are created).
+        write: ``write(tmp)`` writes the whole content to the temporary file ``tmp`` (it exists,
+            empty; the writer may replace it).
+        verify: optional ``verify(tmp)`` run after the fsync; raise (any exception) to refuse
+            the file, e.g. a video re-opened and its frames counted.
+        what: what the file is, for the error message ("trajectory", "video", ...).
+
+    Returns:
+        ``path`` as a Path.
+
+    Raises:
+        OutputError: the folder or file cannot be written, or ``verify`` refused it (one line
+            naming the file); nothing is left behind. Errors of the project's own hierarchy
+            raised by ``write`` or ``verify`` pass through unchanged (after the clean-up).
+    """
+    from scn_mujoco.errors import ScnError
+
+    path = Path(path)
+    tmp: Path | None = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = temp_path_for(path)
+        write(tmp)
+        _fsync(tmp)
+        if verify is not None:
+            verify(tmp)
+        os.chmod(tmp, 0o666 & ~current_umask())
+        os.replace(tmp, path)
+        tmp = None
+        _fsync_dir(path.parent)
+    except ScnError:
+        raise
+    except (OSError, ValueError, RuntimeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise OutputError(f"cannot write {what} {path}: {reason}") from None
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str, *, what: str = "file") -> Path:
+    """Write UTF-8 text atomically (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), what=what)
+
+
+def write_json_atomic(path: str | Path, obj: Any, *, what: str = "file") -> Path:
+    """Write ``obj`` as indented JSON (with a final newline) atomically."""
+    return write_text_atomic(path, json.dumps(obj, indent=2) + "\n", what=what)
+
+
+def save_npz_atomic(path: str | Path, arrays: Mapping[str, Any], *,
+                    what: str = "arrays") -> Path:
+    """Write ``arrays`` as a compressed .npz atomically (no pickled objects)."""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+
+    return atomic_write(path, write, what=what)

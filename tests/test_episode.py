@@ -1,0 +1,136 @@
+"""RunConfig and build_episode: one assembly, a steppable episode, overrides, arrival rules."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from scn_mujoco.config import RunConfig, default_config, demo_config
+from scn_mujoco.controllers.base import PlanarVelocity
+from scn_mujoco.episode import build_episode, make_scenario, run_episode
+from scn_mujoco.errors import ConfigError
+from scn_mujoco.trajectory import Trajectory
+
+
+def test_config_defaults_replace_and_validation() -> None:
+    cfg = default_config("hallway", 3)
+    assert cfg.agent_policies == ("sf", "sf", "sf")
+    assert cfg.steps == 300 and cfg.arrival == "leave" and cfg.goal_radius == 0.3
+    assert demo_config(2).agent_policies == ("scn", "sf", "sf", "sf")
+    assert dataclasses.replace(cfg, n_agents=2).agent_policies == ("sf", "sf")
+    assert RunConfig(n_agents=2, policies="scn, sf").policies == ("scn", "sf")
+    for bad in ({"n_agents": 0}, {"arrival": "hover"}, {"policies": ("sf", "sf")},
+                {"max_steps": 0}, {"goal_radius": -1.0}, {"seed": -3}):
+        with pytest.raises(ConfigError):
+            dataclasses.replace(cfg, **bad)
+
+
+def test_unknown_names_refused_before_any_work() -> None:
+    with pytest.raises(ConfigError, match="unknown policy 'nope'"):
+        build_episode(RunConfig(policies=("nope",)))
+    with pytest.raises(ConfigError, match="unknown arena"):
+        build_episode(RunConfig(arena="moon"))
+
+
+def test_stepping_by_hand_equals_run() -> None:
+    cfg = RunConfig(n_agents=3, seed=5, max_steps=25)
+    whole = run_episode(cfg)
+    ep = build_episode(cfg)
+    obs = ep.reset()
+    assert obs.step == 0 and np.array_equal(obs.positions, whole.positions[0])
+    arrived = []
+    while not (ep.done or ep.truncated):
+        result = ep.step()
+        arrived += result.arrived.tolist()
+        assert result.step == ep.step_index
+    traj = ep.trajectory()
+    assert np.array_equal(traj.positions, whole.positions)
+    assert np.array_equal(traj.velocities, whole.velocities)
+    assert sorted(arrived) == sorted(np.flatnonzero(whole.arrival_steps > 0).tolist())
+    with pytest.raises(ConfigError, match="over"):
+        ep.step()
+    # reset() starts again from scratch and gives the same episode.
+    ep.reset()
+    assert np.array_equal(ep.run().positions, whole.positions)
+
+
+def test_override_replaces_the_policy_of_one_agent() -> None:
+    cfg = RunConfig(n_agents=3, seed=1, max_steps=10)
+    free = run_episode(cfg)
+    ep = build_episode(cfg)
+    ep.reset()
+    hold = {0: PlanarVelocity(np.zeros(3))}
+    while not (ep.done or ep.truncated):
+        ep.step(hold)
+    held = ep.trajectory()
+    moved_free = np.linalg.norm(free.positions[-1, 0] - free.positions[0, 0])
+    moved_held = np.linalg.norm(held.positions[-1, 0] - held.positions[0, 0])
+    assert moved_free > 1.0
+    assert moved_held < 0.05
+    ep.reset()
+    with pytest.raises(ConfigError, match="3 finite numbers"):
+        ep.step({1: PlanarVelocity(np.zeros(2))})
+
+
+def _crossing_config(arrival: str) -> tuple[RunConfig, object]:
+    """Agent 0 parks on (0, 0) after 1.5 m; agent 1 drives through that spot later."""
+    cfg = RunConfig(arena="hallway", n_agents=2, policies=("sf",), seed=0, max_steps=80,
+                    arrival=arrival)
+    base = make_scenario(cfg)
+    scenario = dataclasses.replace(base, starts=np.array([[-1.5, 0.0], [-5.0, 0.15]]),
+                                   goals=np.array([[0.0, 0.0], [5.0, 0.15]]))
+    return cfg, scenario
+
+
+def test_arrival_rule_stay_keeps_parked_robots_as_obstacles() -> None:
+    runs: dict[str, Trajectory] = {}
+    collidable: dict[str, bool] = {}
+    for rule in ("leave", "stay"):
+        cfg, scenario = _crossing_config(rule)
+        ep = build_episode(cfg, scenario=scenario)
+        runs[rule] = ep.run()
+        geoms = ep.world.agent_collision_geoms[0]
+        collidable[rule] = bool((ep.world.model.geom_contype[geoms] != 0).all())
+        assert runs[rule].arrival_rule == rule
+    assert collidable == {"leave": False, "stay": True}
+    for traj in runs.values():
+        assert 0 < traj.arrival_steps[0] < traj.arrival_steps[1]
+    parked = {rule: slice(int(t.arrival_steps[0]), None) for rule, t in runs.items()}
+    gap = {rule: np.linalg.norm(t.positions[parked[rule], 1] - t.positions[parked[rule], 0],
+                                axis=1).min() for rule, t in runs.items()}
+    # leave: agent 1 drives through the parked robot's footprint (0.25 m + 0.25 m): it is
+    # not there for anyone. stay: the social force keeps agent 1 well clear of it.
+    assert gap["leave"] < 0.5
+    assert gap["stay"] > 0.8
+    stay = runs["stay"]
+    v_parked = np.linalg.norm(stay.velocities[-1, 0])
+    assert v_parked < 0.05
+
+
+def test_config_fields_reach_the_loop_world_and_planner() -> None:
+    cfg = RunConfig(n_agents=4, policies=("scn", "sf", "sf", "sf"), max_steps=3,
+                    goal_radius=0.5, dt=0.1, physics_timestep=0.005)
+    ep = build_episode(cfg)
+    assert ep.world.dt == 0.1 and ep.world.substeps == 20
+    goal_geom = ep.world.model.geom("goal0")
+    assert goal_geom.size[0] == pytest.approx(0.5)
+    planner = ep.policies[0]
+    assert np.linalg.norm(planner.offsets[0, -1]) == pytest.approx(3 * 1.2 * 0.1)
+    traj = ep.run()
+    assert traj.dt == 0.1 and traj.goal_radius == 0.5
+    assert traj.radii.tolist() == [0.25] * 4
+    assert np.allclose(np.linalg.norm(traj.outline, axis=1), 4.0)
+
+
+def test_trajectory_round_trip_keeps_radii_outline_rule(tmp_path) -> None:
+    cfg = RunConfig(arena="hallway", n_agents=2, max_steps=4, arrival="stay",
+                    robots=("disc", "square"))
+    traj = run_episode(cfg)
+    traj.save(tmp_path / "t.npz")
+    back = Trajectory.load(tmp_path / "t.npz")
+    assert np.array_equal(back.radii, traj.radii) and back.radii[0] == 0.25
+    assert back.radii[1] != 0.25
+    assert back.outline.shape == (5, 2) and np.abs(back.outline).max(axis=0).tolist() == [6, 2]
+    assert back.arrival_rule == "stay" and back.robots == ["disc", "square"]
