@@ -33,8 +33,10 @@ def run_episode_arrays(name: str) -> dict[str, np.ndarray]:
 
     arena, policies, seed, max_steps = EPISODES[name]
     names = tuple(policies.split(","))
+    # The SCN reference was recorded with E measured in action lengths, the default then (the
+    # paper's metres became the default afterwards, on purpose); that cost is still an option.
     cfg = RunConfig(arena=arena, n_agents=len(names), policies=names, seed=seed,
-                    max_steps=max_steps)
+                    max_steps=max_steps, options={"scn": {"efficiency": "action_lengths"}})
     traj = run_episode(cfg)
     out = {
         "positions": traj.positions,
