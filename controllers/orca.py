@@ -2,12 +2,13 @@
 
 The velocities come from RVO2, the reference ORCA library, through its maintained Python
 bindings ``pyrvo`` (manylinux wheels, no compiler needed). One :class:`ORCA` instance drives
-all of its agents: every control step it mirrors the scene into an ``RVOSimulator`` (positions
-and measured velocities of every agent that has not arrived; arrived agents have left the scene,
-as with social force), sets its own agents' preferred velocities towards their goals, and reads
-back the ORCA velocities, which the simulator hands to each robot's velocity controller (mink
-IK -> actuators). The physical robots therefore only approximately follow the ORCA velocities;
-``radius_margin`` pads the footprints for that tracking error.
+all of its agents: every control step it mirrors the scene into an ``RVOSimulator``
+(positions and measured velocities of every agent in the scene; under the ``leave`` arrival
+rule arrived agents have left it, as with social force), sets its own agents' preferred
+velocities towards their goals, and reads back the ORCA velocities, which the simulator hands
+to each robot's velocity controller (mink IK -> actuators). The physical robots therefore only
+approximately follow the ORCA velocities; ``radius_margin`` pads the footprints for that
+tracking error.
 
 Agents of the scene that ORCA does not drive (social force, SCN, the robot under test in the
 gymnasium environment) are mirrored too, with their current velocity as preferred velocity, so
@@ -22,6 +23,7 @@ The arena's walls are ORCA obstacles: the inner surface of the walls as a boundi
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -133,11 +135,11 @@ class ORCA:
         sim = self._simulator(n, float(obs.dt))
         own = np.zeros(n, bool)
         own[agents] = True
-        present = own | ~np.asarray(obs.arrived, bool)
+        present = own | ~np.asarray(obs.absent, bool)
         pref = vel.copy()
         pref[agents] = self.preferred_velocities(obs, agents)
         for a in range(n):
-            if not present[a]:  # arrived: out of everyone's view, far outside the arena
+            if not present[a]:  # left the scene: out of everyone's view, far outside the arena
                 sim.set_agent_position(a, _parking(a))
                 sim.set_agent_velocity(a, (0.0, 0.0))
                 sim.set_agent_pref_velocity(a, (0.0, 0.0))
@@ -177,3 +179,22 @@ def _require_pyrvo() -> None:
 def _parking(agent: int) -> tuple[float, float]:
     """Where an absent agent waits: far outside every arena, 10 m from the next one [m]."""
     return (1.0e4 + 10.0 * agent, 1.0e4)
+
+
+def make_policy(scenario: Any, agents: np.ndarray, robots: Any, options: dict) -> ORCA:
+    """Registry factory: one ORCA instance for all ORCA agents of the scene.
+
+    Options: any :class:`ORCAParams` field (e.g. ``{"time_horizon": 3.0}``); ``dt`` is ignored
+    (the control step comes with every observation).
+    """
+    opts = {k: v for k, v in dict(options).items() if k != "dt"}
+    known = {f.name for f in dataclasses.fields(ORCAParams)}
+    unknown = sorted(set(opts) - known)
+    if unknown:
+        raise ConfigError(f"unknown option(s) for policy orca: {', '.join(unknown)}; known:"
+                          f" {', '.join(sorted(known))}")
+    try:
+        params = ORCAParams(**{k: type(getattr(ORCAParams(), k))(v) for k, v in opts.items()})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bad option for policy orca: {exc}") from None
+    return ORCA(scenario.arena, params)

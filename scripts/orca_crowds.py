@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 from scn_mujoco.arenas import make_arena
 from scn_mujoco.controllers.orca import ORCA
 from scn_mujoco.errors import ScnError
+from scn_mujoco.io import write_json_atomic
 from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import Variation, scenario_from_seed
 from scn_mujoco.sim import simulate
@@ -86,9 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.out.with_name(a.out.name + ".partial")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    os.replace(tmp, a.out)
+    write_json_atomic(a.out, result, what="ORCA report")
     print(json.dumps(result["summary"], indent=2))
     return 0
 

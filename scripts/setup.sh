@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up a fresh machine: Debian GL packages for offscreen rendering (if missing), a new .venv,
-# torch's CPU wheel first (torch==2.13.0), then the project with its dev and ray extras.
+# torch's CPU wheel first (torch==2.13.0), then the project with its dev, ray and rl extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,5 +23,5 @@ rm -rf .venv
 python3 -m venv .venv
 .venv/bin/pip install -q --upgrade pip
 .venv/bin/pip install -q torch==2.13.0
-.venv/bin/pip install -q -e '.[dev,ray]'
+.venv/bin/pip install -q -e '.[dev,ray,rl]'
 echo "setup: done; the CLI is .venv/bin/scn-mujoco"

@@ -107,3 +107,37 @@ def test_orca_avoids_a_non_orca_agent() -> None:
 def test_bad_orca_parameters_are_config_errors(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=field):
         ORCAParams(**{field: value})
+
+
+def test_orca_steers_around_an_agent_parked_on_its_goal_under_the_stay_rule() -> None:
+    # Agent 1 parks in the middle of agent 0's straight path and stays there as an obstacle.
+    sc = _scenario(HALLWAY, [[-4.0, 0.0], [0.0, 1.2]], [[4.0, 0.0], [0.0, 0.0]])
+    orca = ORCA(HALLWAY)
+    traj = simulate(sc, [orca, orca], [DISC, DISC], arrival="stay")
+    assert (traj.arrival_steps > 0).all()
+    assert traj.arrival_steps[1] < traj.arrival_steps[0]
+    assert traj.contacts.shape[0] == 0
+    gap = np.linalg.norm(traj.positions[:, 0] - traj.positions[:, 1], axis=1)
+    assert gap.min() > 2 * DISC.footprint_radius
+
+
+def test_orca_is_a_registered_crowd_policy(tmp_path) -> None:
+    from scn_mujoco.cli import main
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import build_episode
+    from scn_mujoco.policies import policy_spec
+
+    spec = policy_spec("orca")
+    assert spec.role == "crowd" and spec.shared_instance
+    ep = build_episode(RunConfig(arena="atrium", n_agents=4, policies=("orca",), seed=3))
+    assert len({id(p) for p in ep.policies}) == 1  # one instance for the whole crowd
+    traj = ep.run()
+    assert (traj.arrival_steps > 0).all() and traj.contacts.shape[0] == 0
+    tuned = build_episode(RunConfig(n_agents=2, policies=("orca",),
+                                    options={"orca": {"time_horizon": 3.0}}))
+    assert tuned.policies[0].params.time_horizon == 3.0
+    with pytest.raises(ConfigError, match="bogus"):
+        build_episode(RunConfig(n_agents=2, policies=("orca",), options={"orca": {"bogus": 1}}))
+    out = tmp_path / "run"
+    assert main(["run", "--policy", "straight,orca,sf", "--agents", "3", "--out", str(out)]) == 0
+    assert (out / "trajectory.npz").exists()

@@ -1,0 +1,281 @@
+"""The gymnasium environment: one robot under test (agent 0) among a crowd, on MuJoCo physics.
+
+``CrowdNavEnv`` wraps an :class:`~scn_mujoco.episode.Episode` built by
+:func:`~scn_mujoco.episode.build_episode` from a :class:`~scn_mujoco.config.RunConfig`: agent 0
+is the learning robot (any contract robot, ``robot=``), agents 1 .. n-1 the crowd (``sf``,
+``orca``, ``scn``, ``straight`` or a plug-in, one name for all or one per crowd agent).
+
+* **Action**: ``Box(-1, 1, (2,))``, the robot's planar velocity in its frame F_0 (see
+  :mod:`scn_mujoco.envs.observe`) in units of ``max_speed``: the command is ``max_speed *
+  action`` [m/s], scaled down to ``max_speed`` when faster, tracked by the robot's velocity
+  controller (mink IK -> actuators), heading held.
+* **Observation**: the ``Dict`` of :mod:`scn_mujoco.envs.observe` (own position, velocity and
+  goal in F_0; the others' relative positions and velocities with a mask; optionally the braid
+  word so far and the evaluation model's topology entropy).
+* **Reward**: :mod:`scn_mujoco.envs.reward` (progress, contacts, arrival, time, entropy).
+* **Episode end**: ``terminated`` when the robot reaches its goal region, ``truncated`` at the
+  time limit (``max_steps`` control steps, default 300 = 60 s).
+* ``reset(seed=s)`` determines the scenario: its seed is drawn from the environment's
+  ``np_random`` (seeded by ``s``), or given directly with ``options={"scenario_seed": k}``.
+* ``render_mode="rgb_array"``: frames of the scene so far through the offscreen renderer
+  (:class:`scn_mujoco.render.Replay`, top camera).
+
+The compiled world is the environment's own (two environments in one process never share one)
+and is kept across resets; only the scenario's placement and the policies change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from scn_mujoco.config import RunConfig
+from scn_mujoco.constants import ACTION_SPEED
+from scn_mujoco.controllers.base import PlanarVelocity
+from scn_mujoco.envs.features import BraidFeature, EntropyFeature
+from scn_mujoco.envs.observe import AgentFrame, ObservationLayout, observe
+from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
+from scn_mujoco.episode import Episode, build_episode, make_scenario
+from scn_mujoco.errors import ConfigError
+from scn_mujoco.scenarios import Variation
+
+#: Nominal policy of a learning agent: never asked (its command is the action), it only names
+#: the agent in recordings and gives it a velocity controller.
+LEARNER_POLICY = "straight"
+#: Largest scenario seed drawn on reset.
+MAX_SCENARIO_SEED = 2**31 - 1
+
+
+def crowd_names(crowd: str | Sequence[str], n_crowd: int) -> tuple[str, ...]:
+    """``"sf"`` or ``"sf,orca,scn"`` -> one policy name per crowd agent."""
+    names = [c.strip() for c in (crowd.split(",") if isinstance(crowd, str) else crowd)
+             if c.strip()]
+    if not names:
+        raise ConfigError("the crowd needs at least one policy name")
+    if len(names) == 1:
+        names = names * n_crowd
+    if len(names) != n_crowd:
+        raise ConfigError(f"{len(names)} crowd policies given for {n_crowd} crowd agents"
+                          f" (give 1 or {n_crowd})")
+    return tuple(names)
+
+
+class SceneRunner:
+    """What both environments share: the episode across resets, frames, features, rendering.
+
+    Args:
+        config: the run (its policies name every agent; learners carry ``LEARNER_POLICY``).
+        learners: indices of the agents driven by actions.
+        layout: observation layout.
+        braid_length, entropy: optional observation features.
+        entropy_checkpoint: context-only model for the entropy (default: the shipped one).
+        render_size: (width, height) of rendered frames [px].
+    """
+
+    def __init__(self, config: RunConfig, learners: Sequence[int], *, braid_length: int = 0,
+                 entropy: bool = False, entropy_checkpoint: str | None = None,
+                 max_others: int | None = None, render_size: tuple[int, int] = (480, 480)
+                 ) -> None:
+        self.config = config
+        self.learners = [int(i) for i in learners]
+        self.entropy_model = (EntropyFeature(config.n_agents, entropy_checkpoint) if entropy
+                              else None)
+        self.episode: Episode = build_episode(config)  # validates everything, compiles the world
+        self.layout = ObservationLayout.for_arena(
+            self.episode.world.arena, config.n_agents, max_others, braid_length=braid_length,
+            entropy=entropy,
+            entropy_bound=self.entropy_model.bound if self.entropy_model else 0.0)
+        self.braid_length = int(braid_length)
+        self.render_size = render_size
+        self._replay = None
+        self.frames: dict[int, AgentFrame] = {}
+        self.braids: dict[int, BraidFeature] = {}
+
+    @property
+    def n_agents(self) -> int:
+        return self.config.n_agents
+
+    def reset(self, scenario_seed: int) -> None:
+        """Restart on the scenario ``scenario_seed`` determines (the world is kept)."""
+        config = self.config.replace(seed=int(scenario_seed))
+        scenario = make_scenario(config, self.episode.world.arena)
+        self.episode = dataclasses.replace(self.episode, config=config, scenario=scenario)
+        self.episode.reset()  # places the world, fresh policies and simulator
+        sc = self.episode.scenario
+        self.frames = {i: AgentFrame(sc.starts[i], sc.goals[i]) for i in self.learners}
+        self.braids = ({i: BraidFeature(sc.starts[i], sc.goals[i], self.braid_length)
+                        for i in self.learners} if self.braid_length else {})
+        self.close_renderer()
+
+    def present(self) -> np.ndarray:
+        """Agents in the scene, (n,) bool."""
+        return ~np.asarray(self.episode.observation().absent, bool)
+
+    def observe(self, agent: int) -> tuple[dict[str, np.ndarray], float | None]:
+        """Agent ``agent``'s observation, and its entropy (None when not observed)."""
+        obs = self.episode.observation()
+        extras: dict[str, np.ndarray] = {}
+        h = None
+        if agent in self.braids:
+            extras["braid"] = self.braids[agent](obs.history)
+        if self.entropy_model is not None:
+            sc = self.episode.scenario
+            extras["entropy"] = self.entropy_model(obs.history, agent, sc.starts[agent],
+                                                   sc.goals[agent])
+            h = float(extras["entropy"][0])
+        return observe(self.layout, self.frames[agent], obs, agent, self.present(), extras), h
+
+    def command(self, agent: int, action: np.ndarray, max_speed: float) -> PlanarVelocity:
+        """The action (F_i velocity in units of ``max_speed``, (2,)) as a world-frame velocity
+        command [m/s]."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,) or not np.isfinite(a).all():
+            raise ConfigError(f"an action is 2 finite numbers (vx, vy) in units of max_speed,"
+                              f" got {np.asarray(action).tolist()}")
+        a = np.clip(a, -1.0, 1.0) * max_speed
+        speed = float(np.sqrt(a[0] * a[0] + a[1] * a[1]))
+        if speed > max_speed:
+            a = a * (max_speed / speed)
+        cmd = np.zeros(3)
+        cmd[:2] = a @ self.frames[agent].rotation  # F_i -> world
+        return PlanarVelocity(cmd)
+
+    def distance(self, agent: int) -> float:
+        """Agent ``agent``'s distance to its destination now [m]."""
+        obs = self.episode.observation()
+        dx, dy = obs.goals[agent] - obs.positions[agent]
+        return float(np.sqrt(dx * dx + dy * dy))
+
+    # -- rendering -----------------------------------------------------------------------------
+    def render(self) -> np.ndarray:
+        """The scene now: uint8 RGB (height, width, 3)."""
+        from scn_mujoco.render import Replay
+
+        traj = self.episode.trajectory()
+        if self._replay is None:
+            w, h = self.render_size
+            self._replay = Replay(traj, self.episode.world, width=w, height=h, labels=False)
+        self._replay.traj = traj  # the same episode, recorded further
+        return self._replay.render(self.episode.step_index * traj.dt)
+
+    def close_renderer(self) -> None:
+        if self._replay is not None:
+            self._replay.close()
+            self._replay = None
+
+
+class CrowdNavEnv(gymnasium.Env):
+    """A robot under test (agent 0) among a crowd; see the module docstring.
+
+    Args:
+        arena: ``atrium`` or ``hallway``.
+        n_agents: agents in the scene, the robot included.
+        crowd: crowd policy, one name for all crowd agents or ``"sf,orca,scn"``-style, one each.
+        robot: the robot under test (a shipped name or a contract MJCF path).
+        crowd_robot: the crowd's robot.
+        max_speed: the speed of a unit action and the speed cap [m/s].
+        max_steps: time limit in control steps (None: 300, 60 s).
+        max_others: K, observation slots for the other agents (None: n - 1).
+        braid_length: L > 0 adds the ``braid`` observation (last L generators).
+        entropy: add the ``entropy`` observation (shipped models: n = 2, 3, 4).
+        reward: reward weights.
+        variation: scenario perturbations (default: the dataset's variation).
+        arrival: ``leave`` or ``stay`` (arrived crowd agents leave the scene or stay put).
+        checkpoint: SCN checkpoint for ``scn`` crowd agents (None: the shipped one).
+        render_mode: None or ``"rgb_array"``.
+        render_size: (width, height) [px].
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        arena: str = "atrium",
+        n_agents: int = 4,
+        crowd: str | Sequence[str] = "sf",
+        *,
+        robot: str = "disc",
+        crowd_robot: str = "disc",
+        max_speed: float = ACTION_SPEED,
+        max_steps: int | None = None,
+        max_others: int | None = None,
+        braid_length: int = 0,
+        entropy: bool = False,
+        reward: RewardConfig = RewardConfig(),
+        variation: Variation = Variation(),
+        arrival: str = "leave",
+        checkpoint: str | None = None,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (480, 480),
+    ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ConfigError(f"unknown render_mode {render_mode!r}; choose None or rgb_array")
+        if not (np.isfinite(max_speed) and max_speed > 0):
+            raise ConfigError(f"max_speed must be positive, got {max_speed}")
+        if not isinstance(n_agents, int) or n_agents < 2:
+            raise ConfigError(f"the environment needs the robot and a crowd: n_agents >= 2,"
+                              f" got {n_agents!r}")
+        names = (LEARNER_POLICY, *crowd_names(crowd, n_agents - 1))
+        config = RunConfig(arena=arena, n_agents=n_agents, policies=names,
+                           robots=(robot,) + (crowd_robot,) * (n_agents - 1),
+                           max_steps=max_steps, variation=variation, arrival=arrival,
+                           checkpoint=checkpoint)
+        self.runner = SceneRunner(config, [0], braid_length=braid_length, entropy=entropy,
+                                  max_others=max_others, render_size=render_size)
+        self.reward_config = reward
+        self.max_speed = float(max_speed)
+        self.render_mode = render_mode
+        self.observation_space = self.runner.layout.space()
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._ready = False
+
+    @property
+    def episode(self) -> Episode:
+        """The running episode (its world, scenario, policies and trajectory so far)."""
+        return self.runner.episode
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        # Other option keys are ignored (PettingZoo's API test passes arbitrary ones).
+        scenario_seed = (options or {}).get("scenario_seed")
+        if scenario_seed is None:
+            scenario_seed = int(self.np_random.integers(0, MAX_SCENARIO_SEED))
+        self.runner.reset(int(scenario_seed))
+        self._ready = True
+        obs, _ = self.runner.observe(0)
+        return obs, {"scenario_seed": int(scenario_seed), "step": 0}
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool,
+                                                 dict[str, Any]]:
+        if not self._ready:
+            raise ConfigError("reset() the environment before stepping it")
+        run = self.runner
+        before = run.distance(0)
+        res = self.episode.step({0: run.command(0, action, self.max_speed)})
+        after = run.distance(0)
+        arrived = bool(self.episode.arrived[0])
+        obs, h = run.observe(0)
+        collided = bool(touched(res.contacts, run.n_agents)[0])
+        reward, terms = step_reward(self.reward_config, before, after, collided,
+                                    0 in res.arrived, h)
+        terminated = arrived
+        truncated = (not arrived) and self.episode.step_index >= self.episode.simulator.max_steps
+        if terminated or truncated:
+            self._ready = False
+        info = {"step": res.step, "collision": collided, "distance": after,
+                "reward_terms": terms, "crowd_arrived": int(self.episode.arrived[1:].sum())}
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return self.runner.render()
+
+    def close(self) -> None:
+        self.runner.close_renderer()

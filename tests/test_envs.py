@@ -1,0 +1,220 @@
+"""The gymnasium and PettingZoo environments (scn_mujoco.envs) on the real MuJoCo scenes."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+pettingzoo = pytest.importorskip("pettingzoo")
+
+import scn_mujoco.envs as envs  # noqa: E402  (after the skips: the [rl] extra is optional)
+from scn_mujoco.envs import CrowdNavEnv, RewardConfig, parallel_env  # noqa: E402
+from scn_mujoco.errors import ConfigError  # noqa: E402
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _to_goal(obs: dict, max_speed: float = 1.2, dt: float = 0.2) -> np.ndarray:
+    """The straight-to-goal action (units of max_speed) from an observation."""
+    g = obs["goal"].astype(np.float64)
+    d = float(np.hypot(*g))
+    return (g / max(d, 1e-9) * min(1.0, d / dt / max_speed)).astype(np.float32)
+
+
+def test_ids_are_registered() -> None:
+    assert set(envs.ENV_IDS) <= set(gymnasium.registry)
+    env = gymnasium.make("scn_mujoco/Hallway-v0", n_agents=2, max_steps=3)
+    assert env.unwrapped.episode.world.arena.name == "hallway"
+    env.close()
+
+
+def test_check_env_passes() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make("scn_mujoco/Atrium-v0", n_agents=3, crowd="sf,orca", max_steps=12,
+                         render_mode="rgb_array", render_size=(64, 48))
+    check_env(env.unwrapped, skip_render_check=False)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
+    assert frame.std() > 1.0  # a picture, not a blank
+    env.close()
+
+
+def test_first_observation_is_in_the_robots_frame() -> None:
+    env = CrowdNavEnv(n_agents=3, max_steps=5)
+    obs, info = env.reset(seed=3)
+    sc = env.episode.scenario
+    dist = float(np.hypot(*(sc.goals[0] - sc.starts[0])))
+    np.testing.assert_allclose(obs["position"], [0.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(obs["goal"], [0.0, dist], atol=1e-4)  # the goal is straight up
+    np.testing.assert_allclose(obs["velocity"], [0.0, 0.0], atol=1e-6)
+    np.testing.assert_array_equal(obs["others_mask"], [1, 1])
+    # Distances are frame-independent: the others' relative positions keep their lengths.
+    world = np.linalg.norm(sc.starts[1:] - sc.starts[0], axis=1)
+    np.testing.assert_allclose(np.linalg.norm(obs["others_position"], axis=1), world, rtol=1e-5)
+    assert obs in env.observation_space
+
+
+def test_driving_to_the_goal_terminates_with_the_documented_reward() -> None:
+    env = CrowdNavEnv(arena="hallway", n_agents=2, crowd="orca")
+    obs, _ = env.reset(seed=0)
+    start_dist = float(np.hypot(*obs["goal"]))
+    total, progress = 0.0, 0.0
+    for _ in range(200):
+        obs, r, terminated, truncated, info = env.step(_to_goal(obs))
+        terms = info["reward_terms"]
+        assert r == pytest.approx(sum(terms.values()))
+        total += r
+        progress += terms["progress"]
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    assert env.episode.arrived[0]
+    assert terms["arrival"] == RewardConfig().arrival
+    # Progress telescopes: start distance minus final distance.
+    assert progress == pytest.approx(start_dist - info["distance"], abs=1e-6)
+    assert info["distance"] <= env.episode.scenario.goal_radius
+
+
+def test_time_limit_truncates() -> None:
+    env = CrowdNavEnv(n_agents=2, max_steps=4)
+    env.reset(seed=1)
+    flags = [env.step(np.zeros(2, np.float32))[2:4] for _ in range(4)]
+    assert flags[:3] == [(False, False)] * 3
+    assert flags[3] == (False, True)
+    with pytest.raises(ConfigError, match="reset"):
+        env.step(np.zeros(2, np.float32))
+
+
+def test_driving_into_the_wall_is_a_collision() -> None:
+    # Sideways along F_0's x-axis from the start circle (3.5 m) reaches the 4 m wall in ~1.4 m.
+    env = CrowdNavEnv(n_agents=2, max_steps=30, reward=RewardConfig(collision=-2.0))
+    env.reset(seed=2)
+    hits = []
+    for _ in range(30):
+        _, r, term, trunc, info = env.step(np.array([1.0, 0.0], np.float32))
+        hits.append(info["reward_terms"]["collision"])
+        if term or trunc:
+            break
+    assert -2.0 in hits
+    assert hits[0] == 0.0
+    contacts = env.episode.trajectory().contacts
+    assert ((contacts[:, 1] == 0) & (contacts[:, 2] == -1)).any()  # agent 0 against a wall
+
+
+def _rollout(env, seed: int, steps: int) -> list[dict]:
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        out.append(obs)
+    return out
+
+
+def test_same_seed_same_observations() -> None:
+    a = _rollout(CrowdNavEnv(n_agents=3, crowd="sf,orca", max_steps=40), 7, 8)
+    b = _rollout(CrowdNavEnv(n_agents=3, crowd="sf,orca", max_steps=40), 7, 8)
+    c = _rollout(CrowdNavEnv(n_agents=3, crowd="sf,orca", max_steps=40), 8, 8)
+    for x, y in zip(a, b, strict=True):
+        for key in x:
+            assert x[key].tobytes() == y[key].tobytes(), key
+    assert not np.allclose(a[0]["others_position"], c[0]["others_position"])
+
+
+def test_reset_reuses_the_world_and_changes_the_scenario() -> None:
+    env = CrowdNavEnv(n_agents=2, max_steps=5)
+    env.reset(seed=0)
+    world, first = env.episode.world, env.episode.scenario.starts.copy()
+    env.reset()
+    assert env.episode.world is world
+    assert not np.allclose(env.episode.scenario.starts, first)
+    _, info = env.reset(options={"scenario_seed": 11})
+    assert info["scenario_seed"] == 11 and env.episode.scenario.seed == 11
+
+
+def test_optional_braid_and_entropy_observations() -> None:
+    env = CrowdNavEnv(n_agents=3, max_steps=30, braid_length=4, entropy=True,
+                      reward=RewardConfig(entropy=0.5))
+    obs, _ = env.reset(seed=4)
+    assert obs["braid"].shape == (4,) and obs["braid"].dtype == np.int64
+    assert obs["entropy"].shape == (1,)
+    h0 = float(obs["entropy"][0])
+    assert 0.0 < h0 <= env.runner.entropy_model.bound
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(_to_goal(obs))
+        assert obs in env.observation_space
+        assert info["reward_terms"]["entropy"] == pytest.approx(-0.5 * obs["entropy"][0])
+        if term or trunc:
+            break
+    assert set(np.abs(obs["braid"])) <= {0, 1, 2}
+
+
+def test_make_vec_async_with_two_envs() -> None:
+    vec = gymnasium.make_vec("scn_mujoco/Atrium-v0", num_envs=2, vectorization_mode="async",
+                             n_agents=2, max_steps=6)
+    try:
+        obs, info = vec.reset(seed=[0, 1])
+        assert obs["others_position"].shape == (2, 1, 2)
+        assert not np.allclose(obs["others_position"][0], obs["others_position"][1])
+        for _ in range(7):  # past the time limit: the sub-environments autoreset
+            obs, reward, term, trunc, info = vec.step(np.zeros((2, 2), np.float32))
+            assert reward.shape == (2,) and np.isfinite(reward).all()
+        assert obs["position"].shape == (2, 2)
+    finally:
+        vec.close()
+
+
+def test_parallel_env_passes_the_pettingzoo_api_and_seed_tests() -> None:
+    from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+    parallel_api_test(parallel_env(n_agents=3, max_steps=15), num_cycles=20)
+    parallel_seed_test(lambda: parallel_env(arena="hallway", n_agents=2, max_steps=10),
+                       num_cycles=12)
+
+
+def test_parallel_agents_leave_when_they_arrive() -> None:
+    env = parallel_env(arena="hallway", n_agents=2)
+    obs, _ = env.reset(seed=5)
+    assert env.agents == ["agent_0", "agent_1"]
+    gone = {}
+    for _ in range(200):
+        actions = {a: _to_goal(obs[a]) for a in env.agents}
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        for a, t in terms.items():
+            if t:
+                gone[a] = rewards[a]
+        if not env.agents:
+            break
+    assert set(gone) == {"agent_0", "agent_1"}
+    assert all(r >= RewardConfig().arrival - 1.0 for r in gone.values())
+
+
+def test_bad_input_is_one_config_error() -> None:
+    with pytest.raises(ConfigError, match="crowd"):
+        CrowdNavEnv(n_agents=4, crowd="sf,sf")
+    with pytest.raises(ConfigError, match="render_mode"):
+        CrowdNavEnv(render_mode="human")
+    with pytest.raises(ConfigError, match="nope"):
+        CrowdNavEnv(n_agents=2, crowd="nope")
+    env = CrowdNavEnv(n_agents=2, max_steps=3)
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match="finite"):
+        env.step(np.array([np.nan, 0.0]))
+
+
+def test_readme_random_policy_loop_runs() -> None:
+    text = README.read_text()
+    m = re.search(r"<!-- gym-quickstart -->\s*```python\n(.*?)```", text, re.S)
+    assert m, "README has no gymnasium quick start block"
+    code = m.group(1)
+    assert 'gymnasium.make("scn_mujoco/Atrium-v0")' in code
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102  (the README's own code)
+    assert scope["steps"] > 0
