@@ -19,7 +19,12 @@ EPISODES: dict[str, tuple[str, str, int, int | None]] = {
     "sf_atrium4": ("atrium", "sf,sf,sf,sf", 0, None),
     "straight_sf_hallway3": ("hallway", "straight,sf,sf", 1, None),
     "scn_sf_atrium4": ("atrium", "scn,sf,sf,sf", 0, 40),
+    "scn_actionlen_sf_atrium4": ("atrium", "scn,sf,sf,sf", 0, 40),
 }
+#: Policy options of some runs. ``scn_actionlen``: E in action lengths, the SCN cost when the
+#: references were first recorded (``scn_sf_atrium4`` was re-recorded, before the refactor, when
+#: the paper's metres became the default).
+OPTIONS: dict[str, dict] = {"scn_actionlen_sf_atrium4": {"scn": {"efficiency": "action_lengths"}}}
 #: The batch loop (dataset engine): atrium, 3 agents, these seeds (default variation).
 BATCH_SEEDS = (0, 1, 2)
 #: Planner diagnostics compared bit for bit (the small ones).
@@ -33,10 +38,8 @@ def run_episode_arrays(name: str) -> dict[str, np.ndarray]:
 
     arena, policies, seed, max_steps = EPISODES[name]
     names = tuple(policies.split(","))
-    # The SCN reference was recorded with E measured in action lengths, the default then (the
-    # paper's metres became the default afterwards, on purpose); that cost is still an option.
     cfg = RunConfig(arena=arena, n_agents=len(names), policies=names, seed=seed,
-                    max_steps=max_steps, options={"scn": {"efficiency": "action_lengths"}})
+                    max_steps=max_steps, options=OPTIONS.get(name, {}))
     traj = run_episode(cfg)
     out = {
         "positions": traj.positions,
