@@ -209,7 +209,8 @@ class RayBackend(Backend):
             if address is None:
                 kwargs["num_cpus"] = workers if workers is not None else (os.cpu_count() or 1)
             try:
-                self._ray.init(address=address, **kwargs)
+                # "local": a new instance even when RAY_ADDRESS or a `ray start` is around.
+                self._ray.init(address=address or "local", **kwargs)
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 where = f"at {address}" if address else "locally"
                 first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
