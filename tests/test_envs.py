@@ -218,3 +218,23 @@ def test_readme_random_policy_loop_runs() -> None:
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)  # noqa: S102  (the README's own code)
     assert scope["steps"] > 0
+
+
+def test_bench_env_writes_its_report(tmp_path, capsys) -> None:
+    import json
+
+    from scn_mujoco.cli import main
+
+    out = tmp_path / "bench_env.json"
+    args = ["bench", "env", "--agents", "2", "--episodes", "1", "--repeats", "3", "--json"]
+    assert main([*args, str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["repeats"] == 3 and report["overhead_aim"] == 0.2
+    steps = report["steps_per_pass"]
+    assert steps["simulator"] == steps["environment"] > 0  # the same episode both ways
+    for key in ("simulator_steps_per_s", "environment_steps_per_s", "overhead"):
+        assert report[key]["min"] <= report[key]["median"] <= report[key]["max"]
+    bad = ["bench", "env", "--agents", "2", "--episodes", "1", "--repeats", "2"]
+    assert main([*bad, "--json", str(tmp_path / "no.json")]) == 2
+    assert "--repeats >= 3" in capsys.readouterr().err
+    assert not (tmp_path / "no.json").exists()
