@@ -82,6 +82,25 @@ def test_driving_to_the_goal_terminates_with_the_documented_reward() -> None:
     assert info["distance"] <= env.episode.scenario.goal_radius
 
 
+def test_a_policy_protocol_planner_drives_the_robot() -> None:
+    # A planner written for scn-mujoco run (here: straight) steers agent 0 through the actions.
+    from scn_mujoco.controllers.straight import StraightToGoal
+
+    env = CrowdNavEnv(arena="hallway", n_agents=2, crowd="orca")
+    env.reset(seed=0)
+    planner = StraightToGoal()
+    for _ in range(200):
+        cmd = planner.act(env.scene(), np.array([0]))
+        *_, terminated, truncated, info = env.step(env.action_for(cmd))
+        if terminated or truncated:
+            break
+    assert terminated
+    # action_for inverts the action -> velocity mapping.
+    v = np.array([0.3, -0.5, 0.0])
+    np.testing.assert_allclose(env.runner.command(0, env.action_for(
+        type(cmd)(v)), env.max_speed).velocity, v, atol=1e-6)
+
+
 def test_time_limit_truncates() -> None:
     env = CrowdNavEnv(n_agents=2, max_steps=4)
     env.reset(seed=1)

@@ -36,7 +36,7 @@ from gymnasium import spaces
 
 from scn_mujoco.config import RunConfig
 from scn_mujoco.constants import ACTION_SPEED
-from scn_mujoco.controllers.base import PlanarVelocity
+from scn_mujoco.controllers.base import Observation, PlanarVelocity
 from scn_mujoco.envs.features import BraidFeature, EntropyFeature
 from scn_mujoco.envs.observe import AgentFrame, ObservationLayout, observe
 from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
@@ -271,6 +271,25 @@ class CrowdNavEnv(gymnasium.Env):
         info = {"step": res.step, "collision": collided, "distance": after,
                 "reward_terms": terms, "crowd_arrived": int(self.episode.arrived[1:].sum())}
         return obs, reward, terminated, truncated, info
+
+    def scene(self) -> Observation:
+        """The whole scene now, world frame: what a :class:`~scn_mujoco.controllers.base.Policy`
+        sees (so a planner written for ``scn-mujoco run`` can drive the robot, see
+        :meth:`action_for`)."""
+        if not self._ready:
+            raise ConfigError("reset() the environment first")
+        return self.episode.observation()
+
+    def action_for(self, command: PlanarVelocity) -> np.ndarray:
+        """The action that commands the robot's world-frame velocity ``command`` (a policy's
+        ``PlanarVelocity`` for agent 0, shape (3,) or (1, 3)): F_0 components in units of
+        ``max_speed``, clipped to the action space, float32 (2,)."""
+        if not isinstance(command, PlanarVelocity):
+            raise ConfigError(f"the robot takes velocity commands (PlanarVelocity), got"
+                              f" {type(command).__name__}")
+        v = np.asarray(command.velocity, dtype=np.float64).reshape(-1)[:2]
+        local = self.runner.frames[0].rotation @ v / self.max_speed
+        return np.clip(local, -1.0, 1.0).astype(np.float32)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
