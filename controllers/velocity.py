@@ -11,6 +11,7 @@ here assumes a disc: any robot that follows the contract works.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import mink
 import mujoco
@@ -27,6 +28,14 @@ class VelocityLimits:
     angular: float = 3.0
 
 
+@functools.lru_cache(maxsize=32)
+def _robot_alone(robot: RobotSpec) -> mujoco.MjModel:
+    """The robot compiled alone, once per robot model and process (parsing its MJCF costs tens
+    of milliseconds, more than an episode of a few dozen steps; controllers only read it)."""
+    root = robot.mjcf_model()
+    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+
+
 class VelocityController:
     """Differential IK from a planar base twist to planar joint velocities for one robot model.
 
@@ -38,8 +47,7 @@ class VelocityController:
 
     def __init__(self, robot: RobotSpec, limits: VelocityLimits = VelocityLimits(),
                  solver: str = "daqp") -> None:
-        root = robot.mjcf_model()
-        self.model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        self.model = _robot_alone(robot)
         self.configuration = mink.Configuration(self.model)
         self.base = robot.base
         self.solver = solver
