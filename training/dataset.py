@@ -41,6 +41,7 @@ from scn_mujoco.constants import DT, TIME_LIMIT
 from scn_mujoco.errors import DatasetError
 
 from .examples import STATUS_DROPPED, STATUS_VALID, build_examples
+from .windows import PROJECT_WINDOWS, WindowSpec, label_window_set
 
 FORMAT = "scn-mujoco-dataset"
 FORMAT_VERSION = 1
@@ -102,6 +103,7 @@ class Examples:
         experiment: (N,) int64 experiment ids; agent: (N,) int64 planning agent i;
         time: (N,) int64 window time T (the context ends at sample T).
         n_dropped: windows of these experiments without a well-defined braid (not included).
+        windows: the window protocol the examples were taken under.
     """
 
     inputs: np.ndarray
@@ -110,6 +112,7 @@ class Examples:
     agent: np.ndarray
     time: np.ndarray
     n_dropped: int
+    windows: WindowSpec = PROJECT_WINDOWS
 
     def __len__(self) -> int:
         return int(self.tokens.shape[0])
@@ -186,42 +189,91 @@ class Dataset:
             return np.zeros((0, n, T_MAX, self.K), np.int8), np.zeros((0, n, T_MAX), np.int8)
         return np.concatenate(toks), np.concatenate(stats)
 
-    def counts(self, split: str | ArrayLike = "train") -> dict[str, Any]:
+    def counts(
+        self, split: str | ArrayLike = "train", windows: WindowSpec = PROJECT_WINDOWS
+    ) -> dict[str, Any]:
         """Experiments, examples and dropped windows of a split, and its tau_1 token counts.
+
+        Args:
+            split: "train", "test", "all" or experiment ids.
+            windows: the window protocol (labels outside the stored ones are computed).
 
         Returns:
             {"experiments": int, "examples": int, "dropped": int, "tau1": (2n - 1,) int64
             counts of tau_1 by token index (e, s1, s1^-1, s2, ...)}.
         """
         ids = self._ids(split)
-        tokens, status = self.labels(ids)
-        valid = status == STATUS_VALID
-        t1 = tokens[..., 0][valid].astype(np.int64)
-        idx = np.where(t1 > 0, 2 * t1 - 1, -2 * t1)
-        return {
-            "experiments": int(ids.size),
-            "examples": int(valid.sum()),
-            "dropped": int((status == STATUS_DROPPED).sum()),
-            "tau1": np.bincount(idx, minlength=2 * self.n_agents - 1),
-        }
+        examples, dropped = 0, 0
+        tau1 = np.zeros(2 * self.n_agents - 1, dtype=np.int64)
+        for e0, e1, sel in _blocks(ids, READ_BLOCK):
+            _, _, _, tokens, n_drop = self._window_block(e0, e1, sel, windows)
+            t1 = tokens[:, 0].astype(np.int64)
+            tau1 += np.bincount(np.where(t1 > 0, 2 * t1 - 1, -2 * t1), minlength=tau1.size)
+            examples += len(tokens)
+            dropped += n_drop
+        return {"experiments": int(ids.size), "examples": examples, "dropped": dropped,
+                "tau1": tau1}
 
-    def examples(self, split: str | ArrayLike = "train", with_action: bool = True) -> Examples:
+    def _window_block(
+        self, e0: int, e1: int, sel: np.ndarray, windows: WindowSpec, positions: bool = False
+    ) -> tuple[np.ndarray, ...]:
+        """Valid windows of the experiments ``sel`` (inside the block [e0, e1)) under a protocol.
+
+        Returns:
+            (e_loc, agent, time, tokens, n_dropped[, pos]): e_loc indexes ``sel``; tokens
+            (M, K) int8; ordered by experiment, agent, time; pos (E_b, T, n, 2) [m] when asked.
+        """
+        status = self._file["label_status"][e0:e1][sel - e0]
+        lengths = self.lengths[sel]
+        want = windows.mask(lengths, T_MAX, self.T_h, longest=int(self.lengths.max()))
+        stored = want & (np.arange(T_MAX)[None, :] + self.T_h <= lengths[:, None])
+        st = np.where(stored[:, None, :], status, 0)
+        n_dropped = int((st == STATUS_DROPPED).sum())
+        e_loc, agent, time = np.nonzero(st == STATUS_VALID)
+        tokens = self._file["label_tokens"][e0:e1][sel - e0][e_loc, agent, time]
+        pos = None
+        extra = want & ~stored
+        if positions or extra.any():
+            pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
+        if extra.any():
+            n = self.n_agents
+            e_x, t_x = np.nonzero(extra)
+            e_x, t_x = np.repeat(e_x, n), np.repeat(t_x, n)
+            i_x = np.tile(np.arange(n), e_x.size // n)
+            tok_x, ok = label_window_set(pos, self.starts[sel], self.goals[sel], lengths,
+                                         e_x, i_x, t_x, T_h=self.T_h, K=self.K)
+            n_dropped += int((~ok).sum())
+            e_loc = np.concatenate([e_loc, e_x[ok]])
+            agent = np.concatenate([agent, i_x[ok]])
+            time = np.concatenate([time, t_x[ok]])
+            tokens = np.concatenate([tokens, tok_x[ok]])
+            order = np.lexsort((time, agent, e_loc))
+            e_loc, agent, time, tokens = e_loc[order], agent[order], time[order], tokens[order]
+        out: tuple[np.ndarray, ...] = (e_loc, agent, time, tokens, n_dropped)  # type: ignore[assignment]
+        return (*out, pos) if positions else out
+
+    def examples(
+        self,
+        split: str | ArrayLike = "train",
+        with_action: bool = True,
+        windows: WindowSpec = PROJECT_WINDOWS,
+    ) -> Examples:
         """The labelled examples of a split ("train", "test", "all" or experiment ids).
 
         Examples are ordered by experiment, then agent, then time. Inputs come from
-        :func:`scn_mujoco.training.features.build_inputs` (see :mod:`.examples` for windows).
+        :func:`scn_mujoco.training.features.build_inputs`; ``windows`` picks the window times
+        (:mod:`.windows`; the default is the project's protocol, the stored labels).
         """
         ids = self._ids(split)
         parts: list[tuple[np.ndarray, ...]] = []
         n_dropped = 0
         for e0, e1, sel in _blocks(ids, READ_BLOCK):
-            status = self._file["label_status"][e0:e1][sel - e0]
-            n_dropped += int((status == STATUS_DROPPED).sum())
-            e_loc, agent, time = np.nonzero(status == STATUS_VALID)
+            e_loc, agent, time, tokens, n_drop, pos = self._window_block(
+                e0, e1, sel, windows, positions=True
+            )
+            n_dropped += n_drop
             if e_loc.size == 0:
                 continue
-            tokens = self._file["label_tokens"][e0:e1][sel - e0][e_loc, agent, time]
-            pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]  # (E_b, T, n, 2)
             inputs = build_examples(
                 pos,
                 self.starts[sel],
@@ -244,9 +296,12 @@ class Dataset:
                 z,
                 z,
                 n_dropped,
+                windows,
             )
         cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
-        return Examples(cols[0], cols[1], *(c.astype(np.int64) for c in cols[2:]), n_dropped)
+        return Examples(
+            cols[0], cols[1], *(c.astype(np.int64) for c in cols[2:]), n_dropped, windows
+        )
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready identity of the data (for checkpoints and reports)."""

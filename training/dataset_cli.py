@@ -18,6 +18,7 @@ from scn_mujoco.topology import token_names
 
 from .dataset import Dataset, open_dataset
 from .generate import CHUNK_SIZE, DatasetSpec, generate_dataset
+from .windows import LAST_RULES, PROJECT_WINDOWS, WindowSpec
 
 
 def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -44,8 +45,16 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(g)
     g.set_defaults(func=_generate)
-    i = sub.add_parser("info", help="sizes and tau_1 token frequencies of a dataset (markdown)")
+    i = sub.add_parser("info", help="sizes and tau_1 token frequencies of a dataset (markdown)",
+                       description="Table I (examples per split) and Table III prior (tau_1 "
+                       "frequencies) analogues of a dataset under a window protocol.")
     i.add_argument("path", type=Path)
+    i.add_argument("--stride", type=int, default=1,
+                   help="window times T advance by this many steps (default 1; the paper's "
+                        "Table I fits 4)")
+    i.add_argument("--windows", default="inside", choices=LAST_RULES,
+                   help="last window: label horizon inside the experiment (default), up to the "
+                        "dataset's longest experiment, or over the whole padded tensor")
     i.set_defaults(func=_info)
     return p
 
@@ -65,8 +74,8 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
-def info_markdown(ds: Dataset) -> str:
-    """The ``info`` report of an open dataset, as markdown."""
+def info_markdown(ds: Dataset, windows: WindowSpec = PROJECT_WINDOWS) -> str:
+    """The ``info`` report of an open dataset under a window protocol, as markdown."""
     n = ds.n_agents
     sizes = ", ".join(f"{k} {v} m" for k, v in sorted(_sizes(ds).items()))
     arrived = float(np.mean((ds.arrival_steps >= 0).all(axis=1)))
@@ -77,21 +86,22 @@ def info_markdown(ds: Dataset) -> str:
         "",
         f"{ds.arena_name} ({sizes}), n = {n}, seed {ds.seed}, robot {ds.attrs['robot']}, "
         f"dt {ds.attrs['dt']} s; windows T_p = {ds.T_p}, T_f = {ds.T_f}, T_h = {ds.T_h}, "
-        f"K = {ds.K}.",
+        f"K = {ds.K}; window protocol: stride {windows.stride}, first T = {windows.first}, "
+        f"last T: {windows.last}.",
         f"Experiments last {mean_len:.1f} control steps on average ({mean_len * ds.attrs['dt']:.1f}"
         f" s, max {int(ds.lengths.max())}); every agent arrived in {100 * arrived:.1f} % of them;"
         f" robots touched in {100 * contact:.1f} %.",
         "",
-        "| split | experiments | examples | dropped windows |",
-        "|---|---:|---:|---:|",
+        "| split | experiments | examples | examples per experiment | dropped windows |",
+        "|---|---:|---:|---:|---:|",
     ]
-    counts = {s: ds.counts(s) for s in ("train", "test")}
-    for label, s in (("training set", "train"), ("test set", "test")):
-        c = counts[s]
-        lines.append(f"| {label} | {c['experiments']:,} | {c['examples']:,} | {c['dropped']:,} |")
+    counts = {s: ds.counts(s, windows) for s in ("train", "test")}
     keys = ("experiments", "examples", "dropped")
     tot = {k: counts["train"][k] + counts["test"][k] for k in keys}
-    lines.append(f"| all | {tot['experiments']:,} | {tot['examples']:,} | {tot['dropped']:,} |")
+    for label, c in (("training set", counts["train"]), ("test set", counts["test"]), ("all", tot)):
+        per = c["examples"] / max(c["experiments"], 1)
+        lines.append(f"| {label} | {c['experiments']:,} | {c['examples']:,} | {per:.1f} |"
+                     f" {c['dropped']:,} |")
     names = token_names(n)
     prior = int(np.argmax(counts["train"]["tau1"]))
     lines += [
@@ -114,6 +124,7 @@ def _sizes(ds: Dataset) -> dict[str, float]:
 
 
 def _info(args: argparse.Namespace) -> int:
+    windows = WindowSpec(stride=args.stride, last=args.windows)  # validated before any work
     with open_dataset(args.path) as ds:
-        sys.stdout.write(info_markdown(ds))
+        sys.stdout.write(info_markdown(ds, windows))
     return 0
