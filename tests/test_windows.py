@@ -58,7 +58,8 @@ def test_window_times_and_labels_equal_a_window_by_window_recomputation(tiny: Pa
         assert c["tau1"][0] == sum(1 for w in want_tokens if w[0] == 0)
         if spec.last == "padded":  # windows in the padding exist and are identities
             assert any(t >= ds.lengths[e] for e, _, t in got)
-            assert all(w[0] == 0 for (e, _, t), w in zip(got, want_tokens, strict=True) if t >= ds.lengths[e])
+            pairs = zip(got, want_tokens, strict=True)
+            assert all(w[0] == 0 for (e, _, t), w in pairs if t >= ds.lengths[e])
 
 
 def test_stride_divides_the_example_count(tiny: Path):
