@@ -40,3 +40,7 @@ class RenderError(ScnError, RuntimeError):
 
 class OutputError(ScnError, OSError):
     """An output file or folder cannot be written (full disk, read-only, not a folder, ...)."""
+
+
+class TrainingError(ScnError, RuntimeError):
+    """Training diverged (non-finite loss or weights); no checkpoint of the bad state is written."""

@@ -1,8 +1,9 @@
 """Benchmark: training throughput and planner-side inference latency of the topology predictor.
 
 Prints
-* training examples per second (RMSProp steps on synthetic n-agent inputs of the real shape,
-  batch 10,000, all CPU threads), through :func:`scn_mujoco.training.train.train`;
+* training examples per second of the real step and of a bare ``nn.LSTM`` encoder-decoder, with
+  their ratio, interleaved, at batch 1,000 and 10,000 (``scn-mujoco bench train``, which is the
+  same code);
 * ``topology_distribution`` latency for B = 31 candidate actions and every braid word of length
   <= K, single thread, median and p95 in milliseconds, for n = 3 and 4.
 
@@ -13,42 +14,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from scn_mujoco.constants import N_ACTIONS, T_P, K
 from scn_mujoco.topology.permutohedron import topologies
+from scn_mujoco.training.bench import bench_train, format_bench
 from scn_mujoco.training.model import ModelConfig, TopologyPredictor
-from scn_mujoco.training.train import TrainData, train
 
 #: Training examples of the paper for n = 4 (X_C,4 + X_R,4, Table I), to extrapolate an epoch.
 PAPER_EXAMPLES_N4 = 2_300_000 + 1_800_000
-
-
-def synthetic_data(n: int, count: int, seed: int = 0) -> TrainData:
-    """Random inputs (count, 7, 2n+1) with random e-absorbing words as labels."""
-    rng = np.random.default_rng(seed)
-    x = rng.normal(size=(count, 7, 2 * n + 1)).astype(np.float32)
-    gens = np.array([g for k in range(1, n) for g in (k, -k)], dtype=np.int8)
-    tokens = gens[rng.integers(0, len(gens), size=(count, K))]
-    length = rng.integers(0, K + 1, size=count)
-    tokens[np.arange(K)[None, :] >= length[:, None]] = 0
-    return TrainData(f"synthetic_n{n}", x, tokens)
-
-
-def bench_training(n: int, examples: int, batch_size: int, threads: int) -> float:
-    """Examples per second of the training loop (excludes evaluation and checkpoint writes)."""
-    data = synthetic_data(n, examples)
-    with tempfile.TemporaryDirectory() as tmp:
-        res = train(
-            [data], n, True, epochs=1, batch_size=batch_size, seed=0, progress=False,
-            out_path=Path(tmp) / "bench.safetensors", num_threads=threads,
-        )  # fmt: skip
-    return float(res.metrics["examples_per_s"])
 
 
 def bench_latency(
@@ -86,11 +63,9 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=300)
     args = ap.parse_args()
 
-    eps = bench_training(args.n, args.examples, args.batch_size, args.threads)
-    print(
-        f"training n={args.n}: {eps:,.0f} examples/s "
-        f"(batch {args.batch_size}, {args.threads} threads, {args.examples} examples)"
-    )
+    r = bench_train(args.n, (1_000, args.batch_size), 3, args.examples, threads=args.threads)
+    print(format_bench(r))
+    eps = r["batches"][str(args.batch_size)]["real_median"]
     if args.n == 4:
         print(f"  -> one epoch of the paper's n=4 data ({PAPER_EXAMPLES_N4:,} examples): "
               f"{PAPER_EXAMPLES_N4 / eps / 60:.1f} min")  # fmt: skip

@@ -23,6 +23,7 @@ from scn_mujoco.training.checkpoint import (
 )
 from scn_mujoco.training.model import ModelConfig, TopologyPredictor
 from scn_mujoco.training.train import TrainData, _batches, schedule_step, train
+from scn_mujoco.training.train_config import TrainConfig
 
 K = 3
 
@@ -44,10 +45,12 @@ def tiny_train(tmp: Path, name: str, **kw: object):  # type: ignore[no-untyped-d
     x, t = learnable_data(2, 600, seed=0)
     xt, tt = learnable_data(2, 200, seed=1)
     data = TrainData("toy", x, t, xt, tt, identity={"sha256": "abc"})
-    args = dict(epochs=6, batch_size=100, lr=1e-2, seed=3, progress=False, hidden=16,
-                num_threads=1)  # fmt: skip
-    args.update(kw)
-    return train([data], 2, True, out_path=tmp / f"{name}.safetensors", **args)  # type: ignore[arg-type]
+    cfg = dict(epochs=6, batch_size=100, lr=1e-2, seed=3, hidden=16)
+    run = {"progress": False, "num_threads": 1}
+    for k, v in kw.items():
+        (run if k in ("resume_from", "max_steps", "save_every_s") else cfg)[k] = v
+    return train([data], TrainConfig(n=2, **cfg), out_path=tmp / f"{name}.safetensors",  # type: ignore[arg-type]
+                 **run)  # type: ignore[arg-type]
 
 
 def test_training_loss_falls_and_checkpoint_records_it(tmp_path: Path) -> None:
@@ -62,10 +65,13 @@ def test_training_loss_falls_and_checkpoint_records_it(tmp_path: Path) -> None:
     assert meta["vocabulary"] == ["e", "s1", "s1^-1"]
     assert meta["windows"] == {"T_p": 4, "T_f": 3, "T_h": 15, "K": 3}
     assert meta["hyperparameters"]["hidden"] == 16
-    assert meta["datasets"][0] == {"name": "toy", "sha256": "abc", "n_train": 600, "n_test": 200}
+    assert meta["datasets"][0] == {"name": "toy", "sha256": "abc", "n_train": 600, "n_val": 0,
+                                   "n_test": 200}
     assert meta["metrics"]["final_train_loss"] == pytest.approx(losses[-1])
     assert meta["metrics"]["examples_per_s"] > 0
-    assert meta["training"]["epoch"] == 6
+    assert meta["training"]["state"]["epoch"] == 6
+    assert meta["training"]["config"] == TrainConfig(n=2, epochs=6, batch_size=100, lr=1e-2,
+                                                     seed=3, hidden=16).to_dict()
     x, _ = learnable_data(2, 50, seed=5)
     rep = accuracy_report(model, x, learnable_data(2, 50, seed=5)[1])
     assert rep["tau1"] > 0.8
@@ -109,11 +115,13 @@ def test_schedule_step() -> None:
 def test_bad_dataset_is_refused(tmp_path: Path) -> None:
     x, t = learnable_data(2, 20, seed=0)
     with pytest.raises(DatasetError, match="n=3"):
-        train([TrainData("d", x, t)], 3, True, epochs=1, out_path=tmp_path / "m", progress=False)
+        train([TrainData("d", x, t)], TrainConfig(n=3, epochs=1), out_path=tmp_path / "m",
+              progress=False)
     bad = t.copy()
     bad[0] = [0, 1, 0]
     with pytest.raises(DatasetError, match="after the identity"):
-        train([TrainData("d", x, bad)], 2, True, epochs=1, out_path=tmp_path / "m", progress=False)
+        train([TrainData("d", x, bad)], TrainConfig(n=2, epochs=1), out_path=tmp_path / "m",
+              progress=False)
 
 
 def small_model(n: int, with_action: bool = True) -> TopologyPredictor:

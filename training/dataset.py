@@ -168,6 +168,24 @@ class Dataset:
             raise DatasetError(f"unknown split {name!r}; choose one of: {', '.join(SPLITS)}")
         return np.flatnonzero(self._split == (1 if name == "test" else 0)).astype(np.int64)
 
+    def validation_split(self, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """Carve a validation set out of the training experiments (never the test split).
+
+        ``round(fraction * N_train)`` training experiments, chosen by
+        ``default_rng([seed, 3]).permutation`` with the dataset's seed (so every model trained
+        on the file sees the same validation experiments).
+
+        Returns:
+            (train ids, validation ids), sorted int64, disjoint, both inside ``split("train")``.
+        """
+        if not 0.0 <= fraction < 1.0:
+            raise DatasetError(f"validation fraction must lie in [0, 1), got {fraction}")
+        train = self.split("train")
+        n_val = int(round(fraction * train.size))
+        perm = np.random.default_rng([self.seed, 3]).permutation(train.size)
+        val = np.sort(train[perm[:n_val]])
+        return np.setdiff1d(train, val), val
+
     def _ids(self, split: str | ArrayLike) -> np.ndarray:
         if isinstance(split, str):
             return self.split(split)

@@ -4,35 +4,62 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
 
+from .windows import LAST_RULES
+
+#: Training options recorded in a checkpoint and taken from it by --resume: option -> default.
+TRAIN_OPTIONS: dict[str, Any] = {
+    "agents": None, "dataset": None, "no_action": False, "epochs": 30, "batch_size": 10_000,
+    "lr": 1e-3, "seed": 0, "max_examples": None, "val_fraction": 0.05,
+    "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
+}
+
 
 def add_model_parsers(sub: argparse._SubParsersAction) -> None:
-    t = sub.add_parser("train", help="train a topology predictor on one or more datasets")
-    t.add_argument("--agents", type=int, required=True, help="number of agents n")
-    t.add_argument("--dataset", action="append", required=True,
+    t = sub.add_parser(
+        "train", help="train a topology predictor on one or more datasets",
+        description="Train a topology predictor. Every option is recorded in the checkpoint; "
+        "--resume takes them all from there (a differing option given again is refused; "
+        "--epochs may raise the target). --max-steps and --save-every only shape this "
+        "invocation and never change the weights a finished run ends with.")
+    t.add_argument("--agents", type=int, default=None, help="number of agents n (required)")
+    t.add_argument("--dataset", action="append", default=None,
                    help="dataset file (repeat to train on several, e.g. X_C,n and X_R,n)")
     t.add_argument("--out", required=True, help="checkpoint path (.safetensors)")
-    t.add_argument("--no-action", action="store_true",
+    t.add_argument("--no-action", action="store_const", const=True, default=None,
                    help="train the evaluation model P(tau | M) instead of P(tau | M, a)")
-    t.add_argument("--epochs", type=int, default=30)
-    t.add_argument("--batch-size", type=int, default=10_000)
-    t.add_argument("--lr", type=float, default=1e-3)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--resume", action="store_true",
-                   help="continue from the checkpoint at --out (weights, optimizer, schedule)")
-    t.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
+    t.add_argument("--epochs", type=int, default=None, help="total epochs (default 30)")
+    t.add_argument("--batch-size", type=int, default=None, help="default 10,000")
+    t.add_argument("--lr", type=float, default=None, help="initial learning rate (default 1e-3)")
+    t.add_argument("--seed", type=int, default=None, help="default 0")
+    t.add_argument("--hidden", type=int, default=None, help="LSTM hidden size (default 80)")
     t.add_argument("--max-examples", type=int, default=None,
                    help="train on a seeded random subset of at most this many training examples"
-                        " per dataset (windows of one experiment overlap heavily; the subset is"
-                        " recorded in the checkpoint); test examples are never subsampled")
+                        " per dataset; validation and test examples are never subsampled by it")
+    t.add_argument("--val-fraction", type=float, default=None,
+                   help="share of the training experiments held out for validation, evaluated"
+                        " after every epoch (default 0.05; 0: none)")
+    t.add_argument("--max-val-examples", type=int, default=None,
+                   help="seeded subset of the validation examples per dataset (default 100,000)")
+    t.add_argument("--stride", type=int, default=None, help="window stride (default 1)")
+    t.add_argument("--windows", default=None, choices=LAST_RULES,
+                   help="last window rule (default inside; see `dataset info --help`)")
+    t.add_argument("--resume", action="store_true",
+                   help="continue the checkpoint at --out with its recorded options")
+    t.add_argument("--max-steps", type=int, default=None,
+                   help="stop after this many optimizer steps in total (resumable mid-epoch)")
+    t.add_argument("--save-every", type=float, default=None, metavar="SECONDS",
+                   help="also checkpoint mid-epoch every SECONDS of training (killed jobs)")
     t.set_defaults(func=handle_train)
 
     m = sub.add_parser("model", help="inspect trained models")
@@ -68,10 +95,70 @@ def _open(paths: list[str], n: int):
     return out
 
 
+def _check_train_options(o: dict[str, Any]) -> None:
+    """ConfigError naming the option for a value out of range (before any work)."""
+    def positive(name: str, flag: str) -> None:
+        v = o[name]
+        if v is not None and (not isinstance(v, int) or v < 1):
+            raise ConfigError(f"{flag} must be a positive integer, got {v}")
+
+    for name in ("epochs", "batch_size", "max_examples", "max_val_examples", "stride", "hidden"):
+        positive(name, "--" + name.replace("_", "-"))
+    if o["batch_size"] is not None and o["batch_size"] > 10_000_000:
+        raise ConfigError(f"--batch-size must be at most 10,000,000, got {o['batch_size']}")
+    if o["lr"] is not None and not (math.isfinite(o["lr"]) and o["lr"] > 0):
+        raise ConfigError(f"--lr must be a finite number > 0, got {o['lr']}")
+    if o["seed"] is not None and not 0 <= o["seed"] < 2**63:
+        raise ConfigError(f"--seed must lie in [0, 2**63), got {o['seed']}")
+    v = o["val_fraction"]
+    if v is not None and not (math.isfinite(v) and 0 <= v < 1):
+        raise ConfigError(f"--val-fraction must lie in [0, 1), got {v}")
+    if o["agents"] is not None:
+        _check_agents(o["agents"])
+
+
+def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The run's options: from the checkpoint on --resume (explicit ones must agree)."""
+    given = {k: getattr(args, k) for k in TRAIN_OPTIONS}
+    if given["dataset"]:
+        given["dataset"] = [str(Path(p).resolve()) for p in given["dataset"]]
+    _check_train_options(given)
+    if not args.resume:
+        if given["agents"] is None or not given["dataset"]:
+            raise ConfigError("train needs --agents and at least one --dataset")
+        return {k: (TRAIN_OPTIONS[k] if v is None else v) for k, v in given.items()}
+    from scn_mujoco.errors import CheckpointError
+    from scn_mujoco.training.checkpoint import read_metadata
+
+    recorded = read_metadata(out).get("training", {}).get("options")
+    if not isinstance(recorded, dict) or set(recorded) != set(TRAIN_OPTIONS):
+        raise CheckpointError(f"--resume: checkpoint {out} records no training options "
+                              "(written by an older trainer); train it again into a new --out")
+    for k, v in given.items():
+        if v is None or k == "epochs" or v == recorded[k]:
+            continue
+        flag = "--" + k.replace("_", "-")
+        shown = " ".join(map(str, v)) if isinstance(v, list) else v
+        raise ConfigError(f"--resume: {flag} {shown} differs from the checkpoint's "
+                          f"{recorded[k]}; omit it to continue the recorded run")
+    opts = dict(recorded)
+    if given["epochs"] is not None:
+        opts["epochs"] = given["epochs"]
+    return opts
+
+
+def _subset(rng: np.random.Generator, size: int, keep: int | None) -> np.ndarray | None:
+    """Sorted seeded subset of range(size) of at most ``keep`` items (None: all)."""
+    if keep is None or size <= keep:
+        return None
+    return np.sort(rng.choice(size, keep, replace=False))
+
+
 def handle_train(args: argparse.Namespace) -> int:
     from scn_mujoco.training.train import TrainData, train
+    from scn_mujoco.training.train_config import TrainConfig
+    from scn_mujoco.training.windows import WindowSpec
 
-    _check_agents(args.agents)
     out = Path(args.out)
     if out.suffix != ".safetensors":
         raise ConfigError(f"--out must name a .safetensors file, got {out}")
@@ -79,33 +166,54 @@ def handle_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"{out} exists; pass --resume to continue it or choose another --out")
     if args.resume and not out.exists():
         raise ConfigError(f"--resume: no checkpoint at {out}")
-    with_action = not args.no_action
+    if args.max_steps is not None and args.max_steps < 1:
+        raise ConfigError(f"--max-steps must be a positive integer, got {args.max_steps}")
+    if args.save_every is not None and not (math.isfinite(args.save_every)
+                                            and args.save_every > 0):
+        raise ConfigError(f"--save-every must be a positive number of seconds, got "
+                          f"{args.save_every}")
+    o = _resolve_options(args, out)
+    with_action = not o["no_action"]
+    config = TrainConfig(n=o["agents"], with_action=with_action, epochs=o["epochs"],
+                         batch_size=o["batch_size"], lr=o["lr"], seed=o["seed"],
+                         hidden=o["hidden"])
+    windows = WindowSpec(stride=o["stride"], last=o["windows"])
     data = []
     t0 = time.perf_counter()
-    if args.max_examples is not None and args.max_examples <= 0:
-        raise ConfigError(f"--max-examples must be positive, got {args.max_examples}")
-    rng = np.random.default_rng(args.seed)
-    for ds in _open(args.dataset, args.agents):
-        train_ex = ds.examples("train", with_action=with_action)
-        test_ex = ds.examples("test", with_action=with_action)
+    rng = np.random.default_rng(o["seed"])
+    for ds in _open(o["dataset"], o["agents"]):
+        train_ids, val_ids = ds.validation_split(o["val_fraction"])
+        train_ex = ds.examples(train_ids, with_action=with_action, windows=windows)
         inputs, tokens = train_ex.inputs, train_ex.tokens
-        identity = dict(ds.identity(), train_examples=len(train_ex))
-        if args.max_examples is not None and len(train_ex) > args.max_examples:
-            keep = np.sort(rng.choice(len(train_ex), args.max_examples, replace=False))
+        identity = dict(ds.identity(), windows=windows.to_dict(),
+                        train_experiments=int(train_ids.size), val_experiments=int(val_ids.size),
+                        train_examples=len(train_ex))
+        keep = _subset(rng, len(train_ex), o["max_examples"])
+        if keep is not None:
             inputs, tokens = inputs[keep], tokens[keep]
-            identity["train_subset"] = {"size": int(args.max_examples), "seed": args.seed}
+            identity["train_subset"] = {"size": int(o["max_examples"]), "seed": o["seed"]}
+        del train_ex
+        val_x = val_t = None
+        if val_ids.size:
+            val_ex = ds.examples(val_ids, with_action=with_action, windows=windows)
+            vkeep = _subset(np.random.default_rng([o["seed"], 1]), len(val_ex),
+                            o["max_val_examples"])
+            val_x, val_t = val_ex.inputs, val_ex.tokens
+            if vkeep is not None:
+                val_x, val_t = val_x[vkeep], val_t[vkeep]
+        test_ex = ds.examples("test", with_action=with_action, windows=windows)
         data.append(TrainData(name=ds.name, inputs=inputs, tokens=tokens,
                               test_inputs=test_ex.inputs, test_tokens=test_ex.tokens,
-                              identity=identity))
-        print(f"{ds.name}: training on {len(tokens)} of {len(train_ex)} training examples,"
+                              identity=identity, val_inputs=val_x, val_tokens=val_t))
+        print(f"{ds.name}: training on {len(tokens)} of {identity['train_examples']} training "
+              f"examples ({windows.name}), {0 if val_x is None else len(val_x)} validation,"
               f" {len(test_ex)} test examples ({ds.path})", file=sys.stderr)
         ds.close()
     print(f"examples loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    result = train(data, args.agents, with_action, epochs=args.epochs, out_path=out,
-                   seed=args.seed, batch_size=args.batch_size, lr=args.lr,
-                   resume_from=out if args.resume else None, max_steps=args.max_steps,
-                   num_threads=os.cpu_count())
-    print(f"trained {result.epochs} epochs ({result.stopped}); final loss"
+    result = train(data, config, out_path=out, resume_from=out if args.resume else None,
+                   max_steps=args.max_steps, save_every_s=args.save_every,
+                   num_threads=os.cpu_count(), record=o)
+    print(f"trained {result.epochs} epochs, {result.steps} steps ({result.stopped}); final loss"
           f" {result.final_loss:.4f}; checkpoint {result.path}")
     return 0
 

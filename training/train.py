@@ -13,7 +13,15 @@ probability 1 by construction, see :mod:`scn_mujoco.training.model`).
 Randomness: epoch e shuffles with ``numpy.random.default_rng([seed, e])`` and seeds dropout with
 ``torch.manual_seed``, so a resumed run repeats the epochs an uninterrupted one would run.
 A checkpoint is written atomically after every epoch (see :mod:`scn_mujoco.training.checkpoint`),
-with the optimizer state for ``resume_from``.
+with the optimizer state for ``resume_from``, and mid-epoch when ``max_steps`` or ``save_every_s``
+stops or pauses the run: it then holds the position inside the epoch, its partial sums and the
+dropout RNG state, and a resume continues bit for bit where the run stopped.
+
+Sanity: a non-finite loss (checked every step) or non-finite weights (checked before every save)
+raise :class:`~scn_mujoco.errors.TrainingError`; the bad state is never written.
+
+Examples live in memory as torch tensors for the whole run (``torch.from_numpy``: no copy); a
+batch is one ``index_select`` per dataset.
 """
 
 from __future__ import annotations
@@ -32,12 +40,12 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from scn_mujoco.constants import K as K_DEFAULT
-from scn_mujoco.errors import ConfigError, DatasetError, ScnError
+from scn_mujoco.errors import CheckpointError, ConfigError, DatasetError, ScnError, TrainingError
 
 from .accuracy import accuracy_report
 from .checkpoint import checkpoint_paths, load_checkpoint, load_optimizer_state, save_checkpoint
 from .model import ModelConfig, TopologyPredictor, check_padding, loss_mask, tokens_to_indices
+from .train_config import TrainConfig, TrainState
 
 RMSPROP_ALPHA = 0.99
 
@@ -53,6 +61,8 @@ class TrainData:
         test_inputs: optional (M, T, 2n+1) held-out features.
         test_tokens: optional (M, K) held-out tokens.
         identity: extra identity recorded in the checkpoint (e.g. {"sha256": ..., "path": ...}).
+        val_inputs, val_tokens: optional validation examples (from training experiments,
+            never the test split), evaluated after every epoch.
     """
 
     name: str
@@ -61,6 +71,8 @@ class TrainData:
     test_inputs: np.ndarray | None = None
     test_tokens: np.ndarray | None = None
     identity: Mapping[str, Any] = field(default_factory=dict)
+    val_inputs: np.ndarray | None = None
+    val_tokens: np.ndarray | None = None
 
 
 @dataclass
@@ -73,7 +85,7 @@ class TrainResult:
         steps: optimizer steps (including those before a resume).
         final_loss: last completed epoch's mean training loss (or the partial epoch's).
         lr: learning rate at the end.
-        stopped: "lr_floor", "epochs" or "max_steps".
+        stopped: "lr_floor", "epochs", "max_steps" or "time".
         history: one dict per epoch (epoch, loss, token_acc, lr, wall_s, test accuracies).
         metrics: the metrics stored in the checkpoint.
     """
@@ -125,13 +137,19 @@ def schedule_step(
 
 def _check_data(d: TrainData, n: int, config: ModelConfig) -> None:
     """Raise DatasetError unless d fits a model for n agents."""
+    if len(d.tokens) == 0:
+        raise DatasetError(f"dataset {d.name}: no training examples")
     pairs = [("training", d.inputs, d.tokens)]
-    if (d.test_inputs is None) != (d.test_tokens is None):
-        raise DatasetError(f"dataset {d.name}: test inputs and test tokens must come together")
-    if d.test_inputs is not None:
-        pairs.append(("test", d.test_inputs, d.test_tokens))
+    for part in ("test", "val"):
+        x, t = getattr(d, f"{part}_inputs"), getattr(d, f"{part}_tokens")
+        if (x is None) != (t is None):
+            raise DatasetError(f"dataset {d.name}: {part} inputs and tokens must come together")
+        if x is not None:
+            pairs.append((part, x, t))
     for part, x, t in pairs:
         x, t = np.asarray(x), np.asarray(t)
+        if x.size and not np.isfinite(x).all():
+            raise DatasetError(f"dataset {d.name} ({part}): inputs hold non-finite values")
         want = (config.n_steps, config.n_features)
         if x.ndim != 3 or x.shape[1:] != want:
             raise DatasetError(
@@ -170,303 +188,262 @@ def _loss(model: TopologyPredictor, x: torch.Tensor, y: torch.Tensor) -> tuple[A
     return loss, int(count), int(correct)
 
 
+class _Data(NamedTuple):
+    """The training examples of every dataset as tensors: inputs, class indices, sizes."""
+
+    xs: list[torch.Tensor]
+    ys: list[torch.Tensor]
+    sizes: list[int]
+
+
 def train(
     datasets: Sequence[TrainData],
-    n: int,
-    with_action: bool,
+    config: TrainConfig,
     *,
-    epochs: int,
     out_path: str | os.PathLike[str],
-    seed: int = 0,
-    batch_size: int = 10_000,
-    lr: float = 1e-3,
-    min_lr: float = 1e-5,
-    lr_factor: float = 0.5,
-    lr_patience: int = 3,
     resume_from: str | os.PathLike[str] | None = None,
-    progress: bool = True,
     max_steps: int | None = None,
-    hidden: int = 80,
-    layers: int = 2,
-    dropout: float = 0.3,
-    embedding_dim: int = 16,
+    save_every_s: float | None = None,
+    progress: bool = True,
     num_threads: int | None = None,
-    eval_batch_size: int = 50_000,
+    record: Mapping[str, Any] | None = None,
 ) -> TrainResult:
     """Train (or resume training) a topology predictor and checkpoint it after every epoch.
 
     Args:
-        datasets: one or more datasets for the same n (mini-batches mix them proportionally).
-        n: number of agents.
-        with_action: train P(tau | M, a) (True) or P(tau | M) (False).
-        epochs: total epochs, counting those done before a resume.
+        datasets: one or more datasets for ``config.n`` (mini-batches mix them proportionally).
+        config: the run's settings. On resume it must equal the checkpoint's (``epochs``, the
+            target, may be larger); CheckpointError names the settings that differ.
         out_path: checkpoint path (``x.safetensors``; ``x.json`` and ``x.optim.safetensors``
             are written beside it).
-        seed: seed of shuffling, initialisation and dropout.
-        batch_size: examples per mini-batch (10,000 in the paper).
-        lr, min_lr, lr_factor, lr_patience: the learning-rate schedule (see module docstring).
-        resume_from: a checkpoint written by this function; its weights, optimizer state, epoch
-            count, learning rate and schedule state are restored (its hyperparameters and seed
-            win over the arguments). A checkpoint saved mid-epoch (``max_steps``) resumes at the
-            start of that epoch; one that stopped at the learning-rate floor trains no further.
+        resume_from: a checkpoint written by this function: weights, optimizer, schedule and
+            the position inside an unfinished epoch are restored.
+        max_steps: stop after this many optimizer steps in total (this invocation only; a
+            mid-epoch checkpoint is written and a resume continues from it exactly).
+        save_every_s: also write a mid-epoch checkpoint after this many seconds [s] of training
+            since the last save (long epochs in jobs that may be killed).
         progress: show a tqdm bar on stderr.
-        max_steps: stop after this many optimizer steps in total (smoke runs, benchmarks).
-        hidden, layers, dropout, embedding_dim: model hyperparameters for a fresh model.
         num_threads: torch CPU threads (default: all cores); restored on return.
-        eval_batch_size: batch size of the test-accuracy evaluation.
+        record: the options that produced the data (the CLI's), recorded in the checkpoint as
+            ``meta["training"]["options"]`` for ``train --resume``.
 
     Returns:
         :class:`TrainResult`.
 
     Raises:
-        ConfigError: bad arguments; DatasetError: data that does not fit; CheckpointError: a
-        resume checkpoint that is missing, tampered with or for another n / action setting.
+        ConfigError: bad arguments; DatasetError: data that does not fit (or no examples);
+        CheckpointError: a resume checkpoint that is missing, tampered with or of another run;
+        TrainingError: a non-finite loss or non-finite weights (nothing written for them).
     """
     if not datasets:
         raise ConfigError("train needs at least one dataset")
-    if epochs < 1 or batch_size < 1 or lr <= 0 or not 0 < lr_factor < 1 or lr_patience < 1:
-        raise ConfigError(
-            f"invalid training settings: epochs={epochs}, batch_size={batch_size}, lr={lr}, "
-            f"lr_factor={lr_factor}, lr_patience={lr_patience}"
-        )
+    if max_steps is not None and (isinstance(max_steps, bool) or max_steps < 1):
+        raise ConfigError(f"max_steps must be a positive integer, got {max_steps}")
+    if save_every_s is not None and not (math.isfinite(save_every_s) and save_every_s > 0):
+        raise ConfigError(f"save_every_s must be a positive number of seconds, got {save_every_s}")
     prev_threads = torch.get_num_threads()
     torch.set_num_threads(num_threads or os.cpu_count() or 1)
     try:
-        return _train(
-            datasets,
-            n,
-            with_action,
-            epochs=epochs,
-            out_path=Path(out_path),
-            seed=seed,
-            batch_size=batch_size,
-            lr=lr,
-            min_lr=min_lr,
-            lr_factor=lr_factor,
-            lr_patience=lr_patience,
-            resume_from=resume_from,
-            progress=progress,
-            max_steps=max_steps,
-            config=ModelConfig(
-                n=n,
-                with_action=with_action,
-                hidden=hidden,
-                layers=layers,
-                dropout=dropout,
-                embedding_dim=embedding_dim,
-                K=K_DEFAULT,
-            ),
-            eval_batch_size=eval_batch_size,
+        return _Run(datasets, config, Path(out_path), resume_from, record).run(
+            max_steps, save_every_s, progress
         )
     finally:
         torch.set_num_threads(prev_threads)
 
 
-def _train(
-    datasets: Sequence[TrainData],
-    n: int,
-    with_action: bool,
-    *,
-    epochs: int,
-    out_path: Path,
-    seed: int,
-    batch_size: int,
-    lr: float,
-    min_lr: float,
-    lr_factor: float,
-    lr_patience: int,
-    resume_from: str | os.PathLike[str] | None,
-    progress: bool,
-    max_steps: int | None,
-    config: ModelConfig,
-    eval_batch_size: int,
-) -> TrainResult:
-    state: dict[str, Any] = {
-        "epoch": 0,
-        "steps": 0,
-        "lr": lr,
-        "best_loss": None,
-        "bad_epochs": 0,
-        "seed": seed,
-        "batch_size": batch_size,
-        "wall_s": 0.0,
-        "train_s": 0.0,
-        "examples_seen": 0,
-        "history": [],
-        "stopped": None,
-    }
-    if resume_from is not None:
-        model, meta = load_checkpoint(resume_from, expect_n=n, expect_action=with_action)
-        config = model.config
-        state.update(meta.get("training", {}))
-        state["history"] = list(state.get("history", []))
-        seed = int(state["seed"])
-    else:
-        torch.manual_seed(seed)
-        model = TopologyPredictor(config)
-    for d in datasets:
-        _check_data(d, n, config)
-    optimizer = torch.optim.RMSprop(model.parameters(), lr=state["lr"], alpha=RMSPROP_ALPHA)
-    if resume_from is not None:
-        load_optimizer_state(resume_from, optimizer)
-        for g in optimizer.param_groups:
-            g["lr"] = state["lr"]
+class _Run:
+    """One invocation of :func:`train`: model, optimizer, data and state, and their saving."""
 
-    xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32)) for d in datasets]
-    ys = [torch.from_numpy(tokens_to_indices(d.tokens, n)) for d in datasets]
-    sizes = [len(x) for x in xs]
-    identities = [
-        {
-            "name": d.name,
-            **dict(d.identity),
-            "n_train": len(d.inputs),
-            "n_test": 0 if d.test_inputs is None else len(d.test_inputs),
-        }
-        for d in datasets
-    ]
-    stopped = "epochs"
-    last_loss = math.nan
-    test_reports: dict[str, Any] = {}
+    def __init__(self, datasets: Sequence[TrainData], config: TrainConfig, out_path: Path,
+                 resume_from: str | os.PathLike[str] | None,
+                 record: Mapping[str, Any] | None = None) -> None:
+        self.datasets, self.config, self.out_path = list(datasets), config, out_path
+        self.record = dict(record or {})
+        if resume_from is not None:
+            model, meta = load_checkpoint(resume_from, expect_n=config.n,
+                                          expect_action=config.with_action)
+            training = meta.get("training", {})
+            recorded = TrainConfig.from_dict(training.get("config"), f"checkpoint {resume_from}")
+            diff = recorded.differences(config)
+            if diff:
+                raise CheckpointError(
+                    f"checkpoint {resume_from} was trained with "
+                    + ", ".join(f"{k}={getattr(recorded, k)!r}" for k in diff)
+                    + "; resuming needs the same settings ("
+                    + ", ".join(f"{k}={getattr(config, k)!r}" for k in diff) + " given)"
+                )
+            self.state = TrainState.from_dict(training.get("state"), f"checkpoint {resume_from}")
+            self.model = model
+        else:
+            torch.manual_seed(config.seed)
+            self.model = TopologyPredictor(config.model_config())
+            self.state = TrainState(lr=config.lr)
+        for d in self.datasets:
+            _check_data(d, config.n, self.model.config)
+        self.optimizer = torch.optim.RMSprop(self.model.parameters(), lr=self.state.lr,
+                                             alpha=RMSPROP_ALPHA)
+        if resume_from is not None:
+            load_optimizer_state(resume_from, self.optimizer)
+            self._set_lr(self.state.lr)
+        xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32))
+              for d in self.datasets]
+        ys = [torch.from_numpy(tokens_to_indices(d.tokens, config.n)) for d in self.datasets]
+        self.data = _Data(xs, ys, [len(x) for x in xs])
+        self.identities = [
+            {"name": d.name, **dict(d.identity), "n_train": len(d.inputs),
+             "n_val": 0 if d.val_inputs is None else len(d.val_inputs),
+             "n_test": 0 if d.test_inputs is None else len(d.test_inputs)}
+            for d in self.datasets
+        ]
+        self.test_reports: dict[str, Any] = {}
 
-    def save(extra: Mapping[str, Any]) -> None:
-        metrics = {
-            "final_train_loss": last_loss,
-            "epochs": state["epoch"],
-            "steps": state["steps"],
-            "wall_s": state["wall_s"],
-            "examples_per_s": state["examples_seen"] / max(state["train_s"], 1e-9),
-            "test": test_reports,
-            **extra,
-        }
-        save_checkpoint(
-            out_path,
-            model,
-            datasets=identities,
-            metrics=metrics,
-            training=state,
-            optimizer=optimizer,
-        )
+    def _set_lr(self, lr: float) -> None:
+        for g in self.optimizer.param_groups:
+            g["lr"] = lr
 
-    if state.get("stopped") == "lr_floor":  # a resumed run that had already converged
-        stopped = "lr_floor"
-    t_start = time.perf_counter() - state["wall_s"]
-    while state["epoch"] < epochs and stopped != "lr_floor":
-        if max_steps is not None and state["steps"] >= max_steps:
-            stopped = "max_steps"
-            break
-        epoch = state["epoch"]
-        rng = np.random.default_rng([seed, epoch])
-        torch.manual_seed(seed * 1_000_003 + epoch + 1)
-        batches = _batches(sizes, batch_size, rng)
-        model.train()
-        tot_loss, tot_count, tot_correct, t_epoch = 0.0, 0, 0, time.perf_counter()
-        bar = tqdm(
-            batches,
-            desc=f"epoch {epoch + 1}/{epochs}",
-            file=sys.stderr,
-            disable=not progress,
-            leave=False,
-            dynamic_ncols=True,
-        )
-        partial = False
-        for parts in bar:
-            if max_steps is not None and state["steps"] >= max_steps:
-                partial = True
+    def metrics(self) -> dict[str, Any]:
+        """The metrics recorded in the checkpoint and returned."""
+        s = self.state
+        last = s.history[-1]["loss"] if s.history else math.nan
+        return {"final_train_loss": last, "epochs": s.epoch, "steps": s.steps,
+                "wall_s": s.wall_s, "examples_per_s": s.examples_seen / max(s.train_s, 1e-9),
+                "test": self.test_reports, "stopped": s.stopped,
+                "partial_epoch": s.batch > 0}
+
+    def save(self) -> None:
+        """Checkpoint the current state (refused when a weight is not finite)."""
+        for name, p in self.model.named_parameters():
+            if not torch.isfinite(p).all():
+                raise TrainingError(
+                    f"training diverged: parameter {name} is not finite after step "
+                    f"{self.state.steps} (lr {self.state.lr:g}); no checkpoint written"
+                )
+        save_checkpoint(self.out_path, self.model, datasets=self.identities,
+                        metrics=self.metrics(), optimizer=self.optimizer,
+                        training={"config": self.config.to_dict(),
+                                  "state": self.state.to_dict(), "options": self.record})
+
+    def run(self, max_steps: int | None, save_every_s: float | None, progress: bool
+            ) -> TrainResult:
+        s, c = self.state, self.config
+        t_start = time.perf_counter() - s.wall_s
+        stopped = "lr_floor" if s.stopped == "lr_floor" else "epochs"
+        while s.epoch < c.epochs and stopped != "lr_floor":
+            done = run_epoch(self, max_steps, save_every_s, progress, t_start)
+            s.wall_s = time.perf_counter() - t_start
+            if not done:
+                stopped = "max_steps"
+                self.save()
                 break
-            x = torch.cat([xs[i].index_select(0, p) for i, p in enumerate(parts)])
-            y = torch.cat([ys[i].index_select(0, p) for i, p in enumerate(parts)])
-            loss, count, correct = _loss(model, x, y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            state["steps"] += 1
-            state["examples_seen"] += len(x)
-            tot_loss += float(loss.detach()) * count
-            tot_count += count
-            tot_correct += correct
-            bar.set_postfix(
-                loss=f"{tot_loss / max(tot_count, 1):.4f}",
-                acc=f"{tot_correct / max(tot_count, 1):.3f}",
-                lr=f"{state['lr']:.1e}",
-            )
-        bar.close()
-        state["train_s"] += time.perf_counter() - t_epoch
-        last_loss = tot_loss / max(tot_count, 1)
-        if partial:
-            stopped = "max_steps"
-            state["wall_s"] = time.perf_counter() - t_start
-            save({"partial_epoch": True, "stopped": stopped})
-            break
-        state["epoch"] += 1
-        record: dict[str, Any] = {
-            "epoch": state["epoch"],
-            "loss": last_loss,
-            "token_acc": tot_correct / max(tot_count, 1),
-            "lr": state["lr"],
-        }
-        sched = schedule_step(
-            state["lr"],
-            state["best_loss"],
-            state["bad_epochs"],
-            last_loss,
-            factor=lr_factor,
-            patience=lr_patience,
-            min_lr=min_lr,
-        )
-        state["lr"], state["best_loss"], state["bad_epochs"] = sched.lr, sched.best, sched.bad
-        for g in optimizer.param_groups:
-            g["lr"] = state["lr"]
+            stopped = self.end_epoch(progress)
+        if stopped != "max_steps":
+            self.test_reports = _evaluate(self.model, self.datasets, c.eval_batch_size, "test")
+            self.save()
+        weights_path = checkpoint_paths(self.out_path)[0]
+        return TrainResult(path=weights_path, epochs=s.epoch, steps=s.steps,
+                           final_loss=(s.history[-1]["loss"] if s.history and s.batch == 0
+                                       else s.loss_sum / max(s.count, 1)),
+                           lr=s.lr, stopped=stopped, history=s.history, metrics=self.metrics())
+
+    def end_epoch(self, progress: bool) -> str:
+        """Schedule, validation and history after a completed epoch; returns the stop reason."""
+        s, c = self.state, self.config
+        loss = s.loss_sum / max(s.count, 1)
+        record: dict[str, Any] = {"epoch": s.epoch + 1, "loss": loss,
+                                  "token_acc": s.correct / max(s.count, 1), "lr": s.lr,
+                                  "steps": s.steps, "examples_seen": s.examples_seen}
+        sched = schedule_step(s.lr, s.best_loss, s.bad_epochs, loss, factor=c.lr_factor,
+                              patience=c.lr_patience, min_lr=c.min_lr)
+        s.lr, s.best_loss, s.bad_epochs = sched.lr, sched.best, sched.bad
+        self._set_lr(s.lr)
+        s.epoch += 1
+        s.batch, s.loss_sum, s.count, s.correct, s.rng = 0, 0.0, 0, 0, ""
         if sched.stop:
-            stopped = state["stopped"] = "lr_floor"
-        test_reports = _evaluate(model, datasets, eval_batch_size)
-        for name, r in test_reports.items():
-            record[f"test_tau[{name}]"] = r["tau"]
-        state["wall_s"] = time.perf_counter() - t_start
-        record["wall_s"] = state["wall_s"]
-        state["history"].append(record)
-        save({"stopped": state["stopped"]})
+            s.stopped = "lr_floor"
+        for name, r in _evaluate(self.model, self.datasets, c.eval_batch_size, "val").items():
+            record[f"val_log_loss[{name}]"] = r["log_loss"]
+            record[f"val_tau1[{name}]"] = r["tau1"]
+            record[f"val_tau[{name}]"] = r["tau"]
+        record["wall_s"] = s.wall_s
+        s.history.append(record)
+        self.save()
         if progress:
-            tqdm.write(
-                f"epoch {state['epoch']}: loss {last_loss:.4f} token acc "
-                f"{record['token_acc']:.3f} lr {record['lr']:.1e}"
-                + "".join(f" {k} {v:.3f}" for k, v in record.items() if k.startswith("test_")),
-                file=sys.stderr,
-            )
-        if stopped == "lr_floor":
-            break
-    metrics = {
-        "final_train_loss": last_loss,
-        "epochs": state["epoch"],
-        "steps": state["steps"],
-        "wall_s": state["wall_s"],
-        "examples_per_s": state["examples_seen"] / max(state["train_s"], 1e-9),
-        "test": test_reports,
-        "stopped": stopped,
-    }
-    weights_path = checkpoint_paths(out_path)[0]
-    if not weights_path.exists():
-        save({"stopped": stopped})  # nothing saved yet (max_steps reached before a step)
-    return TrainResult(
-        path=weights_path,
-        epochs=state["epoch"],
-        steps=state["steps"],
-        final_loss=last_loss,
-        lr=state["lr"],
-        stopped=stopped,
-        history=state["history"],
-        metrics=metrics,
-    )
+            tqdm.write(f"epoch {s.epoch}: loss {loss:.4f} token acc {record['token_acc']:.3f} "
+                       f"lr {record['lr']:.1e}" + "".join(
+                           f" {k} {v:.3f}" for k, v in record.items() if k.startswith("val_")),
+                       file=sys.stderr)
+        return "lr_floor" if sched.stop else "epochs"
 
 
-def _evaluate(
-    model: TopologyPredictor, datasets: Sequence[TrainData], batch_size: int
-) -> dict[str, Any]:
-    """Test-set accuracy report per dataset that has test data."""
+def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, progress: bool,
+              t_start: float) -> bool:
+    """Run the current epoch from its recorded position; False when stopped by ``max_steps``.
+
+    Batches come from ``default_rng([seed, epoch])``; dropout from ``torch.manual_seed`` at the
+    epoch's start (or the RNG state recorded mid-epoch). Raises TrainingError on a non-finite
+    loss, before the step is applied.
+    """
+    s, c, model, opt = run.state, run.config, run.model, run.optimizer
+    batches = _batches(run.data.sizes, c.batch_size, np.random.default_rng([c.seed, s.epoch]))
+    if s.batch == 0:
+        torch.manual_seed(c.seed * 1_000_003 + s.epoch + 1)
+    else:
+        s.restore_rng()
+    model.train()
+    last_save = time.perf_counter()
+    bar = tqdm(batches[s.batch:], desc=f"epoch {s.epoch + 1}/{c.epochs}", file=sys.stderr,
+               disable=not progress, leave=False, dynamic_ncols=True)
+    try:
+        for parts in bar:
+            if max_steps is not None and s.steps >= max_steps:
+                s.save_rng()
+                return False
+            t0 = time.perf_counter()
+            x = torch.cat([run.data.xs[i].index_select(0, p) for i, p in enumerate(parts)])
+            y = torch.cat([run.data.ys[i].index_select(0, p) for i, p in enumerate(parts)])
+            loss, count, correct = _loss(model, x, y)
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                raise TrainingError(
+                    f"training diverged: loss {value} at epoch {s.epoch + 1}, step {s.steps + 1}"
+                    f" (lr {s.lr:g}); no checkpoint written for it"
+                )
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            s.train_s += time.perf_counter() - t0
+            s.steps += 1
+            s.batch += 1
+            s.examples_seen += len(x)
+            s.loss_sum += value * count
+            s.count += count
+            s.correct += correct
+            bar.set_postfix(loss=f"{s.loss_sum / max(s.count, 1):.4f}", lr=f"{s.lr:.1e}")
+            if (save_every_s is not None and s.batch < len(batches)
+                    and time.perf_counter() - last_save >= save_every_s):
+                s.save_rng()
+                s.wall_s = time.perf_counter() - t_start
+                run.save()
+                last_save = time.perf_counter()
+    finally:
+        bar.close()
+    return True
+
+
+def _evaluate(model: TopologyPredictor, datasets: Sequence[TrainData], batch_size: int,
+              part: str) -> dict[str, Any]:
+    """Accuracy report (plus ``log_loss`` [nats per example]) per dataset with ``part`` data."""
     out: dict[str, Any] = {}
     for d in datasets:
-        if d.test_inputs is not None and d.test_tokens is not None and len(d.test_inputs):
-            try:
-                out[d.name] = accuracy_report(model, d.test_inputs, d.test_tokens, batch_size)
-            except ScnError as exc:
-                raise DatasetError(f"dataset {d.name}: {exc}") from exc
+        x, t = getattr(d, f"{part}_inputs"), getattr(d, f"{part}_tokens")
+        if x is None or t is None or not len(x):
+            continue
+        try:
+            r = accuracy_report(model, x, t, batch_size)
+            lp = np.concatenate([model.log_prob(x[i : i + batch_size], t[i : i + batch_size])
+                                 for i in range(0, len(x), batch_size)])
+        except ScnError as exc:
+            raise DatasetError(f"dataset {d.name}: {exc}") from exc
+        r["log_loss"] = float(-lp.astype(np.float64).mean())
+        out[d.name] = r
     return out

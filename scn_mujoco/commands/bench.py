@@ -24,6 +24,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.set_defaults(func=_bench_planner)
     bench_labeller.add_parser(bsub)
     _add_env_parser(bsub)
+    from scn_mujoco.training.bench import add_train_bench
+
+    add_train_bench(bsub)
 
 
 def _add_env_parser(bsub: argparse._SubParsersAction) -> None:

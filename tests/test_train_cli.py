@@ -1,0 +1,90 @@
+"""``scn-mujoco train`` on a tiny dataset: validation split, option checks, --resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from scn_mujoco.cli import main
+from scn_mujoco.training.checkpoint import read_metadata
+from scn_mujoco.training.dataset import open_dataset
+from scn_mujoco.training.generate import DatasetSpec, generate_dataset
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("cli") / "c2.h5"
+    generate_dataset(path, DatasetSpec("atrium", 2, 20, 31), workers=1, chunk_size=10,
+                     progress=False)
+    return path
+
+
+BASE = ["--agents", "2", "--epochs", "2", "--batch-size", "64", "--hidden", "8", "--seed", "4",
+        "--val-fraction", "0.25", "--stride", "2"]
+
+
+def _train(tiny: Path, out: Path, *extra: str, base: bool = True) -> int:
+    return main(["train", *(BASE if base else []), "--dataset", str(tiny), "--out", str(out),
+                 *extra])
+
+
+def test_validation_split_shares_no_experiment_with_test(tiny: Path):
+    with open_dataset(tiny) as ds:
+        train, val = ds.validation_split(0.25)
+        test = ds.split("test")
+        assert val.size == 4 and train.size == 12
+        assert not set(val) & set(test) and not set(val) & set(train)
+        assert set(train) | set(val) == set(ds.split("train"))
+
+
+def test_checkpoint_records_the_options_and_resume_equals_the_uninterrupted_run(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    full, part = tmp_path / "full.safetensors", tmp_path / "part.safetensors"
+    assert _train(tiny, full) == 0
+    meta = read_metadata(full)
+    opts = meta["training"]["options"]
+    assert opts["stride"] == 2 and opts["val_fraction"] == 0.25 and opts["batch_size"] == 64
+    assert meta["training"]["config"]["batch_size"] == 64
+    assert meta["datasets"][0]["windows"] == {"stride": 2, "first": 3, "last": "inside"}
+    assert meta["datasets"][0]["val_experiments"] == 4
+    assert "val_tau1[X_C,2]" in meta["training"]["state"]["history"][-1]
+    assert _train(tiny, part, "--max-steps", "3") == 0
+    assert read_metadata(part)["training"]["state"]["steps"] == 3
+    assert _train(tiny, part, "--resume", base=False) == 0  # every option from the checkpoint
+    a, b = load_file(str(full)), load_file(str(part))
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    capsys.readouterr()
+    before = part.read_bytes()
+    for bad in (["--batch-size", "32"], ["--seed", "5"], ["--stride", "1"], ["--no-action"],
+                ["--max-examples", "10"], ["--lr", "0.01"]):
+        code = main(["train", "--out", str(part), "--resume", *bad])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and bad[0] in err and len(err.splitlines()) == 1, err
+    assert part.read_bytes() == before
+
+
+@pytest.mark.parametrize("bad,word", [(["--lr", "inf"], "--lr"), (["--lr", "nan"], "--lr"),
+                                      (["--max-steps", "-1"], "--max-steps"),
+                                      (["--epochs", "0"], "--epochs"),
+                                      (["--batch-size", "0"], "--batch-size"),
+                                      (["--seed", "-1"], "--seed")])
+def test_bad_options_are_refused_in_one_line(tiny: Path, tmp_path: Path, bad, word,
+                                             capsys: pytest.CaptureFixture):
+    out = tmp_path / "m.safetensors"
+    assert _train(tiny, out, *bad) == 2
+    err = capsys.readouterr().err.strip()
+    assert word in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_zero_training_examples_are_refused(tiny: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture):
+    # every training experiment goes to validation
+    assert _train(tiny, tmp_path / "m.safetensors", "--val-fraction", "0.99") == 2
+    err = capsys.readouterr().err
+    assert "no training examples" in err
+    assert not any(tmp_path.iterdir())
