@@ -1,4 +1,4 @@
-"""``bench train`` on tiny sizes: both sides run, the ratio is their quotient (no timing asserts)."""
+"""``bench train`` on tiny sizes: both sides run, the ratio is their quotient (no timings)."""
 
 from __future__ import annotations
 

@@ -73,6 +73,15 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--no-action", action="store_true",
                    help="evaluate the context-only model (default: the action model)")
     e.add_argument("--split", default="test", choices=("test", "train", "all"))
+    e.add_argument("--stride", type=int, default=1, help="window stride (default 1)")
+    e.add_argument("--windows", default="inside", choices=LAST_RULES,
+                   help="last window rule (default inside; see `dataset info --help`)")
+    e.add_argument("--context-checkpoint", default=None,
+                   help="context model for the action's information gain (default: the "
+                        "shipped one when --checkpoint is not given)")
+    e.add_argument("--spread-windows", type=int, default=1000,
+                   help="seeded sample of windows for the planner's entropy spread "
+                        "(default 1,000; 0: skip)")
     e.add_argument("--json", default=None, help="write the report as JSON here")
     e.add_argument("--markdown", default=None, help="write the tables as markdown here")
     e.set_defaults(func=handle_evaluate)
@@ -219,29 +228,64 @@ def handle_train(args: argparse.Namespace) -> int:
 
 
 def handle_evaluate(args: argparse.Namespace) -> int:
+    from scn_mujoco.topology import topologies
     from scn_mujoco.training.accuracy import accuracy_report, format_tables
     from scn_mujoco.training.checkpoint import default_checkpoint_path, load_checkpoint
+    from scn_mujoco.training.information import entropy_spreads, info_gain_nats, mean_log_prob
+    from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
+    if args.spread_windows < 0:
+        raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
+    windows = WindowSpec(stride=args.stride, last=args.windows)
     with_action = not args.no_action
     path = args.checkpoint or default_checkpoint_path(args.agents, with_action=with_action)
     model, meta = load_checkpoint(path, expect_n=args.agents,
                                   expect_action=None if args.checkpoint else with_action)
     with_action = bool(meta["with_action"])
+    context_model = context_path = None
+    if with_action and (args.context_checkpoint or not args.checkpoint):
+        context_path = args.context_checkpoint or default_checkpoint_path(args.agents, False)
+        context_model, _ = load_checkpoint(context_path, expect_n=args.agents,
+                                           expect_action=False)
     reports = {}
     for ds in _open(args.dataset, args.agents):
-        ex = ds.examples(args.split, with_action=with_action)
-        reports[ds.name] = accuracy_report(model, ex.inputs, ex.tokens)
+        ex = ds.examples(args.split, with_action=with_action, windows=windows)
+        r = accuracy_report(model, ex.inputs, ex.tokens)
+        r["windows"] = windows.to_dict()
+        r["mean_log_prob_nats"] = mean_log_prob(model, ex.inputs, ex.tokens) if len(ex) else None
+        if with_action and len(ex):
+            ctx = ex.inputs[:, : model.config.T_p]
+            if context_model is not None:
+                r["info_gain_nats"] = info_gain_nats(model, context_model, ex.inputs, ctx,
+                                                     ex.tokens)
+            if args.spread_windows:
+                pick = np.random.default_rng(0).permutation(len(ex))[: args.spread_windows]
+                pick.sort()
+                dist = np.linalg.norm(ds.goals[ex.experiment[pick], ex.agent[pick]]
+                                      - ds.starts[ex.experiment[pick], ex.agent[pick]], axis=1)
+                spread = entropy_spreads(model, ctx[pick], dist,
+                                         topologies(args.agents, model.config.K))
+                r["entropy_spread_nats"] = float(np.median(spread))
+                r["entropy_spread_windows"] = int(pick.size)
+        reports[ds.name] = r
         ds.close()
     text = format_tables(reports)
     print(f"checkpoint {path} ({'P(tau | M, a)' if with_action else 'P(tau | M)'}),"
-          f" {args.split} split")
+          f" {args.split} split, windows {windows.name}")
     print(text)
+    for name, r in reports.items():
+        extra = [f"{k} {r[k]:.3f}" for k in ("mean_log_prob_nats", "info_gain_nats",
+                                               "entropy_spread_nats") if r.get(k) is not None]
+        if extra:
+            print(f"{name}: " + ", ".join(extra))
     if args.json:
-        _write(Path(args.json), json.dumps({"checkpoint": str(path), "split": args.split,
-                                            "datasets": reports}, indent=2))
+        _write(Path(args.json), json.dumps(
+            {"checkpoint": str(path), "context_checkpoint": context_path and str(context_path),
+             "split": args.split, "windows": windows.to_dict(), "datasets": reports}, indent=2))
     if args.markdown:
-        _write(Path(args.markdown), text + "\n")
+        _write(Path(args.markdown), f"Windows: {windows.name} (first T = {windows.first}).\n\n"
+               + text + "\n")
     return 0
 
 
