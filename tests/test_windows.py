@@ -93,3 +93,14 @@ def test_info_cli_prints_the_protocol(tiny: Path, capsys: pytest.CaptureFixture)
     with open_dataset(tiny) as ds:
         total = ds.counts("all", WindowSpec(4, last="padded"))["examples"]
     assert f"| all | 4 | {total:,} |" in out
+
+
+def test_selected_examples_equal_the_same_rows_of_all_examples(tiny: Path):
+    spec = WindowSpec(2, last="padded")
+    with open_dataset(tiny) as ds:
+        full = ds.examples("all", windows=spec)
+        keep = np.array([0, 5, 7, len(full) - 1])
+        part = ds.examples("all", windows=spec, select=lambda total: keep)
+    np.testing.assert_array_equal(part.inputs, full.inputs[keep])
+    np.testing.assert_array_equal(part.tokens, full.tokens[keep])
+    np.testing.assert_array_equal(part.time, full.time[keep])

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -275,47 +275,44 @@ class Dataset:
         split: str | ArrayLike = "train",
         with_action: bool = True,
         windows: WindowSpec = PROJECT_WINDOWS,
+        select: Callable[[int], np.ndarray | None] | None = None,
     ) -> Examples:
         """The labelled examples of a split ("train", "test", "all" or experiment ids).
 
         Examples are ordered by experiment, then agent, then time. Inputs come from
         :func:`scn_mujoco.training.features.build_inputs`; ``windows`` picks the window times
         (:mod:`.windows`; the default is the project's protocol, the stored labels).
+        ``select(N)`` may return sorted indices into the N examples to keep (or None: all);
+        inputs are then built for those only.
         """
         ids = self._ids(split)
-        parts: list[tuple[np.ndarray, ...]] = []
+        blocks = []
         n_dropped = 0
         for e0, e1, sel in _blocks(ids, READ_BLOCK):
-            e_loc, agent, time, tokens, n_drop, pos = self._window_block(
-                e0, e1, sel, windows, positions=True
-            )
+            *rows, n_drop = self._window_block(e0, e1, sel, windows)
             n_dropped += n_drop
+            blocks.append((e0, e1, sel, *rows))
+        keep = None if select is None else select(sum(len(b[3]) for b in blocks))
+        parts: list[tuple[np.ndarray, ...]] = []
+        offset = 0
+        for e0, e1, sel, e_loc, agent, time, tokens in blocks:
+            m = len(e_loc)
+            if keep is not None:
+                lo, hi = np.searchsorted(keep, [offset, offset + m])
+                idx = keep[lo:hi] - offset
+                e_loc, agent, time, tokens = e_loc[idx], agent[idx], time[idx], tokens[idx]
+            offset += m
             if e_loc.size == 0:
                 continue
-            inputs = build_examples(
-                pos,
-                self.starts[sel],
-                self.goals[sel],
-                e_loc,
-                agent,
-                time,
-                T_p=self.T_p,
-                T_f=self.T_f,
-                with_action=with_action,
-            )
+            pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
+            inputs = build_examples(pos, self.starts[sel], self.goals[sel], e_loc, agent, time,
+                                    T_p=self.T_p, T_f=self.T_f, with_action=with_action)
             parts.append((inputs, tokens, sel[e_loc], agent, time))
         if not parts:
             steps = self.T_p + (self.T_f if with_action else 0)
             z = np.zeros(0, dtype=np.int64)
-            return Examples(
-                np.zeros((0, steps, 2 * self.n_agents + 1), np.float32),
-                np.zeros((0, self.K), np.int8),
-                z,
-                z,
-                z,
-                n_dropped,
-                windows,
-            )
+            return Examples(np.zeros((0, steps, 2 * self.n_agents + 1), np.float32),
+                            np.zeros((0, self.K), np.int8), z, z, z, n_dropped, windows)
         cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
         return Examples(
             cols[0], cols[1], *(c.astype(np.int64) for c in cols[2:]), n_dropped, windows

@@ -60,6 +60,8 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many optimizer steps in total (resumable mid-epoch)")
     t.add_argument("--save-every", type=float, default=None, metavar="SECONDS",
                    help="also checkpoint mid-epoch every SECONDS of training (killed jobs)")
+    t.add_argument("--no-test", action="store_true",
+                   help="do not load or evaluate the test split (learning curves use validation)")
     t.set_defaults(func=handle_train)
 
     m = sub.add_parser("model", help="inspect trained models")
@@ -192,31 +194,37 @@ def handle_train(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(o["seed"])
     for ds in _open(o["dataset"], o["agents"]):
         train_ids, val_ids = ds.validation_split(o["val_fraction"])
-        train_ex = ds.examples(train_ids, with_action=with_action, windows=windows)
+        counted: list[int] = []
+
+        def pick(total: int, rng: np.random.Generator = rng,
+                 counted: list[int] = counted) -> np.ndarray | None:
+            counted.append(total)
+            return _subset(rng, total, o["max_examples"])
+
+        train_ex = ds.examples(train_ids, with_action=with_action, windows=windows, select=pick)
         inputs, tokens = train_ex.inputs, train_ex.tokens
         identity = dict(ds.identity(), windows=windows.to_dict(),
                         train_experiments=int(train_ids.size), val_experiments=int(val_ids.size),
-                        train_examples=len(train_ex))
-        keep = _subset(rng, len(train_ex), o["max_examples"])
-        if keep is not None:
-            inputs, tokens = inputs[keep], tokens[keep]
+                        train_examples=counted[0])
+        if len(train_ex) < counted[0]:
             identity["train_subset"] = {"size": int(o["max_examples"]), "seed": o["seed"]}
         del train_ex
         val_x = val_t = None
         if val_ids.size:
-            val_ex = ds.examples(val_ids, with_action=with_action, windows=windows)
-            vkeep = _subset(np.random.default_rng([o["seed"], 1]), len(val_ex),
-                            o["max_val_examples"])
+            vrng = np.random.default_rng([o["seed"], 1])
+            val_ex = ds.examples(val_ids, with_action=with_action, windows=windows,
+                                 select=lambda t, r=vrng: _subset(r, t, o["max_val_examples"]))
             val_x, val_t = val_ex.inputs, val_ex.tokens
-            if vkeep is not None:
-                val_x, val_t = val_x[vkeep], val_t[vkeep]
-        test_ex = ds.examples("test", with_action=with_action, windows=windows)
+        test_ex = None if args.no_test else ds.examples("test", with_action=with_action,
+                                                         windows=windows)
         data.append(TrainData(name=ds.name, inputs=inputs, tokens=tokens,
-                              test_inputs=test_ex.inputs, test_tokens=test_ex.tokens,
+                              test_inputs=None if test_ex is None else test_ex.inputs,
+                              test_tokens=None if test_ex is None else test_ex.tokens,
                               identity=identity, val_inputs=val_x, val_tokens=val_t))
-        print(f"{ds.name}: training on {len(tokens)} of {identity['train_examples']} training "
+        print(f"{ds.name}: training on {len(tokens)} of {counted[0]} training "
               f"examples ({windows.name}), {0 if val_x is None else len(val_x)} validation,"
-              f" {len(test_ex)} test examples ({ds.path})", file=sys.stderr)
+              f" {0 if test_ex is None else len(test_ex)} test examples ({ds.path})",
+              file=sys.stderr)
         ds.close()
     print(f"examples loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     result = train(data, config, out_path=out, resume_from=out if args.resume else None,
