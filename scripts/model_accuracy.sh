@@ -1,40 +1,68 @@
 #!/usr/bin/env bash
-# Accuracy of the shipped checkpoints on the held-out test splits (paper Tables II and III), into
-# reports/model_accuracy.md and reports/model_accuracy.json. Needs the datasets of
-# scripts/make_datasets.sh in data/.
+# Accuracy of the checkpoints in MODELS (default assets/models) on DATA_DIR/X_{C,R}{2,3,4}.h5
+# (paper Tables II and III), under the project's window protocol (stride 1, inside) and under
+# stride 4 (the protocol whose example counts come closest to the paper's Table I, see
+# reports/window_protocols.md), with the action's information gain and the planner's entropy
+# spread per dataset; into OUT.md and OUT.json (default reports/model_accuracy).
+# Usage: bash scripts/model_accuracy.sh [DATA_DIR] [SPLIT] [OUT] [MODELS] [PREFIX]
+#   DATA_DIR default data; SPLIT test (the files' test splits) or all (fresh held-out files);
+#   PREFIX: dataset file prefix inside DATA_DIR (default X_, e.g. heldout_X_).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+DATA=${1:-data}; SPLIT=${2:-test}; OUT=${3:-reports/model_accuracy}; MODELS=${4:-assets/models}
+PREFIX=${5:-X_}
 tmp=$(mktemp -d)
-for n in 2 3 4; do
-  for kind in action context; do
-    flag=""; [ "$kind" = context ] && flag="--no-action"
-    .venv/bin/scn-mujoco model evaluate --agents "$n" --dataset "data/X_C${n}.h5" \
-      --dataset "data/X_R${n}.h5" $flag --json "$tmp/n${n}_${kind}.json" \
-      --markdown "$tmp/n${n}_${kind}.md"
+for stride in 1 4; do
+  for n in 2 3 4; do
+    for kind in action context; do
+      flag=""; ctx=""
+      [ "$kind" = context ] && flag="--no-action"
+      [ "$kind" = action ] && ctx="--context-checkpoint $MODELS/scn_n${n}_context.safetensors"
+      .venv/bin/scn-mujoco model evaluate --agents "$n" --dataset "$DATA/${PREFIX}C${n}.h5" \
+        --dataset "$DATA/${PREFIX}R${n}.h5" --checkpoint "$MODELS/scn_n${n}_${kind}.safetensors" \
+        $flag $ctx --split "$SPLIT" --stride "$stride" --spread-windows 500 \
+        --json "$tmp/s${stride}_n${n}_${kind}.json" --markdown "$tmp/s${stride}_n${n}_${kind}.md"
+    done
   done
 done
-.venv/bin/python - "$tmp" <<'PY'
+.venv/bin/python - "$tmp" "$OUT" "$DATA" "$SPLIT" "$MODELS" "$PREFIX" <<'PY'
 import json, sys
 from pathlib import Path
-tmp = Path(sys.argv[1])
-out = {"models": {}}
-md = ["# Topology predictor accuracy on the held-out test splits", "",
-      "Produced by `bash scripts/model_accuracy.sh` (`scn-mujoco model evaluate` per model).",
+tmp, out_path, data, split, models, prefix = Path(sys.argv[1]), *sys.argv[2:]
+cmd = f"bash scripts/model_accuracy.sh {data} {split} {out_path} {models} {prefix}"
+out = {"command": cmd, "split": split, "models": {}, "protocols": {}}
+md = ["# Topology predictor accuracy", "",
+      f"Produced by `{cmd}` (`scn-mujoco model evaluate` per model), split `{split}`.",
       "Greedy decoding; tau = all K = 3 tokens right. Table III columns: per-token accuracy of",
-      "tau_1 among test examples whose true tau_1 is that token; the prior baseline row is each",
-      "token's frequency as tau_1; random guessing is 1/V.", ""]
-for n in (2, 3, 4):
-    for kind in ("action", "context"):
-        rep = json.loads((tmp / f"n{n}_{kind}.json").read_text())
-        out["models"][f"scn_n{n}_{kind}"] = rep
-        title = "P(tau | M, a)" if kind == "action" else "P(tau | M) (evaluation model)"
-        md += [f"## n = {n}, {title}: `assets/models/scn_n{n}_{kind}.safetensors`", "",
-               (tmp / f"n{n}_{kind}.md").read_text().strip(), ""]
-# Top level "datasets" holds the action models' reports (the planner's models).
-out["datasets"] = {name: r for n in (2, 3, 4)
-                   for name, r in out["models"][f"scn_n{n}_action"]["datasets"].items()}
-Path("reports/model_accuracy.json").write_text(json.dumps(out, indent=2))
-Path("reports/model_accuracy.md").write_text("\n".join(md) + "\n")
+      "tau_1 among examples whose true tau_1 is that token; the prior baseline row is each",
+      "token's frequency as tau_1; random guessing is 1/V. Per action model: mean log P of the",
+      "true word, `info_gain_nats` (action model minus context model, same windows) and",
+      "`entropy_spread_nats` (median over 500 seeded windows of max - min H over the planner's",
+      "31 candidate actions).", ""]
+for stride in (1, 4):
+    proto = f"stride {stride}, inside"
+    models_out = {}
+    md += [f"# Window protocol: {proto}", ""]
+    for n in (2, 3, 4):
+        for kind in ("action", "context"):
+            rep = json.loads((tmp / f"s{stride}_n{n}_{kind}.json").read_text())
+            models_out[f"scn_n{n}_{kind}"] = rep
+            title = "P(tau | M, a)" if kind == "action" else "P(tau | M) (evaluation model)"
+            md += [f"## n = {n}, {title}: `{rep['checkpoint']}`", "",
+                   (tmp / f"s{stride}_n{n}_{kind}.md").read_text().strip(), ""]
+            if kind == "action":
+                for name, r in rep["datasets"].items():
+                    md.append(f"- {name}: mean log P(true tau | M, a) {r['mean_log_prob_nats']:.3f}"
+                              f" nats, info_gain_nats {r.get('info_gain_nats', float('nan')):.3f},"
+                              f" entropy_spread_nats {r.get('entropy_spread_nats', float('nan')):.3f}")
+                md.append("")
+    datasets = {name: r for n in (2, 3, 4)
+                for name, r in models_out[f"scn_n{n}_action"]["datasets"].items()}
+    if stride == 1:  # the project's protocol keeps today's top-level keys
+        out["models"], out["datasets"] = models_out, datasets
+    out["protocols"][proto] = {"models": models_out, "datasets": datasets}
+Path(out_path + ".json").write_text(json.dumps(out, indent=2) + "\n")
+Path(out_path + ".md").write_text("\n".join(md) + "\n")
 PY
 rm -rf "$tmp"
-echo "wrote reports/model_accuracy.md and reports/model_accuracy.json"
+echo "wrote $OUT.md and $OUT.json"

@@ -56,6 +56,7 @@ def test_mid_epoch_interruption_resumes_bit_for_bit(tmp_path: Path):
     part = train(data, _cfg(), out_path=tmp_path / "part.safetensors", max_steps=7, **RUN)
     assert part.stopped == "max_steps" and part.steps == 7 and part.epochs == 1
     assert read_metadata(part.path)["training"]["state"]["batch"] == 2  # 5 batches per epoch
+    assert 0 <= part.metrics["val_at_stop"]["toy"]["tau1"] <= 1
     again = train(data, _cfg(), out_path=tmp_path / "part.safetensors",
                   resume_from=tmp_path / "part.safetensors", max_steps=12, **RUN)
     assert again.steps == 12
@@ -122,3 +123,13 @@ def test_bad_settings_are_refused(kw):
 def test_max_steps_must_be_positive(tmp_path: Path):
     with pytest.raises(ConfigError, match="max_steps"):
         train([_data()], _cfg(), out_path=tmp_path / "m", max_steps=0, **RUN)
+
+
+def test_max_train_seconds_stops_resumably(tmp_path: Path):
+    data = [_data()]
+    out = tmp_path / "t.safetensors"
+    first = train(data, _cfg(), out_path=out, max_train_s=1e-9, **RUN)
+    assert first.stopped == "time" and first.steps == 1
+    full = train(data, _cfg(), out_path=tmp_path / "f.safetensors", **RUN)
+    done = train(data, _cfg(), out_path=out, resume_from=out, **RUN)
+    _assert_same_tensors(full.path, done.path)

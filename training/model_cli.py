@@ -60,6 +60,9 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many optimizer steps in total (resumable mid-epoch)")
     t.add_argument("--save-every", type=float, default=None, metavar="SECONDS",
                    help="also checkpoint mid-epoch every SECONDS of training (killed jobs)")
+    t.add_argument("--max-train-s", type=float, default=None, metavar="SECONDS",
+                   help="stop once the time inside training steps (all invocations) reaches "
+                        "SECONDS (learning curves at equal compute time; resumable)")
     t.add_argument("--no-test", action="store_true",
                    help="do not load or evaluate the test split (learning curves use validation)")
     t.set_defaults(func=handle_train)
@@ -183,6 +186,10 @@ def handle_train(args: argparse.Namespace) -> int:
                                             and args.save_every > 0):
         raise ConfigError(f"--save-every must be a positive number of seconds, got "
                           f"{args.save_every}")
+    if args.max_train_s is not None and not (math.isfinite(args.max_train_s)
+                                             and args.max_train_s > 0):
+        raise ConfigError(f"--max-train-s must be a positive number of seconds, got "
+                          f"{args.max_train_s}")
     o = _resolve_options(args, out)
     with_action = not o["no_action"]
     config = TrainConfig(n=o["agents"], with_action=with_action, epochs=o["epochs"],
@@ -229,7 +236,7 @@ def handle_train(args: argparse.Namespace) -> int:
     print(f"examples loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     result = train(data, config, out_path=out, resume_from=out if args.resume else None,
                    max_steps=args.max_steps, save_every_s=args.save_every,
-                   num_threads=os.cpu_count(), record=o)
+                   num_threads=os.cpu_count(), record=o, max_train_s=args.max_train_s)
     print(f"trained {result.epochs} epochs, {result.steps} steps ({result.stopped}); final loss"
           f" {result.final_loss:.4f}; checkpoint {result.path}")
     return 0

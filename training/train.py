@@ -207,6 +207,7 @@ def train(
     progress: bool = True,
     num_threads: int | None = None,
     record: Mapping[str, Any] | None = None,
+    max_train_s: float | None = None,
 ) -> TrainResult:
     """Train (or resume training) a topology predictor and checkpoint it after every epoch.
 
@@ -224,6 +225,9 @@ def train(
             since the last save (long epochs in jobs that may be killed).
         progress: show a tqdm bar on stderr.
         num_threads: torch CPU threads (default: all cores); restored on return.
+        max_train_s: stop (like ``max_steps``) once the time inside training steps, summed over
+            all invocations (``TrainState.train_s``), reaches this many seconds [s]: learning
+            curves at equal compute time.
         record: the options that produced the data (the CLI's), recorded in the checkpoint as
             ``meta["training"]["options"]`` for ``train --resume``.
 
@@ -239,14 +243,15 @@ def train(
         raise ConfigError("train needs at least one dataset")
     if max_steps is not None and (isinstance(max_steps, bool) or max_steps < 1):
         raise ConfigError(f"max_steps must be a positive integer, got {max_steps}")
-    if save_every_s is not None and not (math.isfinite(save_every_s) and save_every_s > 0):
-        raise ConfigError(f"save_every_s must be a positive number of seconds, got {save_every_s}")
+    for name, v in (("save_every_s", save_every_s), ("max_train_s", max_train_s)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"{name} must be a positive number of seconds, got {v}")
     prev_threads = torch.get_num_threads()
     torch.set_num_threads(num_threads or os.cpu_count() or 1)
     try:
-        return _Run(datasets, config, Path(out_path), resume_from, record).run(
-            max_steps, save_every_s, progress
-        )
+        run = _Run(datasets, config, Path(out_path), resume_from, record)
+        run.max_train_s = max_train_s
+        return run.run(max_steps, save_every_s, progress)
     finally:
         torch.set_num_threads(prev_threads)
 
@@ -296,6 +301,8 @@ class _Run:
             for d in self.datasets
         ]
         self.test_reports: dict[str, Any] = {}
+        self.val_reports: dict[str, Any] = {}  # at a max_steps stop (mid-epoch)
+        self.max_train_s: float | None = None
 
     def _set_lr(self, lr: float) -> None:
         for g in self.optimizer.param_groups:
@@ -307,7 +314,8 @@ class _Run:
         last = s.history[-1]["loss"] if s.history else math.nan
         return {"final_train_loss": last, "epochs": s.epoch, "steps": s.steps,
                 "wall_s": s.wall_s, "examples_per_s": s.examples_seen / max(s.train_s, 1e-9),
-                "test": self.test_reports, "stopped": s.stopped,
+                "test": self.test_reports, "val_at_stop": self.val_reports,
+                "stopped": s.stopped,
                 "partial_epoch": s.batch > 0}
 
     def save(self) -> None:
@@ -332,11 +340,13 @@ class _Run:
             done = run_epoch(self, max_steps, save_every_s, progress, t_start)
             s.wall_s = time.perf_counter() - t_start
             if not done:
-                stopped = "max_steps"
+                over = self.max_train_s is not None and s.train_s >= self.max_train_s
+                stopped = "time" if over else "max_steps"
+                self.val_reports = _evaluate(self.model, self.datasets, c.eval_batch_size, "val")
                 self.save()
                 break
             stopped = self.end_epoch(progress)
-        if stopped != "max_steps":
+        if stopped not in ("max_steps", "time"):
             self.test_reports = _evaluate(self.model, self.datasets, c.eval_batch_size, "test")
             self.save()
         weights_path = checkpoint_paths(self.out_path)[0]
@@ -395,7 +405,9 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
                disable=not progress, leave=False, dynamic_ncols=True)
     try:
         for parts in bar:
-            if max_steps is not None and s.steps >= max_steps:
+            if (max_steps is not None and s.steps >= max_steps) or (
+                run.max_train_s is not None and s.train_s >= run.max_train_s
+            ):
                 s.save_rng()
                 return False
             t0 = time.perf_counter()

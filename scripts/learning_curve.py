@@ -1,0 +1,90 @@
+"""Table and figure of the learning-curve points written by scripts/learning_curve.sh.
+
+Usage: python scripts/learning_curve.py OUT_DIR [--md reports/learning_curve.md]
+       [--png reports/learning_curve.png]
+Reads every OUT_DIR/lc_*.json checkpoint sidecar: training subset per dataset, hidden size,
+optimizer steps, examples presented, time inside training steps, and the validation log-loss
+[nats per example] and tau_1 accuracy per dataset (at the step/time budget, or the last epoch end
+when the run ended there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def points(folder: Path) -> list[dict]:
+    out = []
+    for p in sorted(folder.glob("lc_*.json")):
+        meta = json.loads(p.read_text())
+        tr = meta["training"]
+        val = meta["metrics"].get("val_at_stop") or {}
+        if not val and tr["state"]["history"]:
+            last = tr["state"]["history"][-1]
+            names = [k[len("val_tau1["):-1] for k in last if k.startswith("val_tau1[")]
+            val = {n: {"tau1": last[f"val_tau1[{n}]"], "log_loss": last[f"val_log_loss[{n}]"]}
+                   for n in names}
+        out.append({"file": p.name, "examples": tr["options"]["max_examples"],
+                    "hidden": tr["config"]["hidden"], "steps": tr["state"]["steps"],
+                    "seen": tr["state"]["examples_seen"], "train_s": tr["state"]["train_s"],
+                    "epochs": tr["state"]["epoch"], "val": val,
+                    "datasets": [d["name"] for d in meta["datasets"]]})
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--md", type=Path, default=None)
+    ap.add_argument("--png", type=Path, default=None)
+    a = ap.parse_args()
+    pts = points(a.folder)
+    names = sorted({n for p in pts for n in p["val"]})
+    head = ("| training examples per dataset | hidden | steps | examples presented | "
+            "train time [s] | " + " | ".join(f"{n} val log-loss | {n} val tau1" for n in names)
+            + " |")
+    lines = [head, "|" + "---:|" * (5 + 2 * len(names))]
+    for p in pts:
+        cells = [f"{p['examples']:,}", str(p["hidden"]), str(p["steps"]), f"{p['seen']:,}",
+                 f"{p['train_s']:.0f}"]
+        for n in names:
+            v = p["val"].get(n)
+            cells += [f"{v['log_loss']:.3f}", f"{v['tau1']:.3f}"] if v else ["-", "-"]
+        lines.append("| " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if a.md:
+        a.md.write_text(text)
+    if a.png and pts:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for n in names:
+            for h, marker in ((80, "o-"), (160, "s--")):
+                sel = sorted((p for p in pts if p["hidden"] == h and n in p["val"]),
+                             key=lambda p: p["examples"])
+                if not sel:
+                    continue
+                x = [p["examples"] for p in sel]
+                axes[0].plot(x, [p["val"][n]["log_loss"] for p in sel], marker,
+                             label=f"{n}, hidden {h}")
+                axes[1].plot(x, [p["val"][n]["tau1"] for p in sel], marker,
+                             label=f"{n}, hidden {h}")
+        for ax, lab in zip(axes, ("validation log-loss [nats]", "validation tau_1 accuracy"),
+                           strict=True):
+            ax.set_xscale("log")
+            ax.set_xlabel("training examples per dataset")
+            ax.set_ylabel(lab)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(a.png, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
