@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
@@ -88,3 +89,24 @@ def test_zero_training_examples_are_refused(tiny: Path, tmp_path: Path,
     err = capsys.readouterr().err
     assert "no training examples" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_accuracy_report_names_its_protocol_and_the_action_information(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    import json
+
+    act, ctx = tmp_path / "a.safetensors", tmp_path / "c.safetensors"
+    assert _train(tiny, act, "--epochs", "1") == 0
+    assert _train(tiny, ctx, "--epochs", "1", "--no-action") == 0
+    assert read_metadata(act)["datasets"][0]["windows"]["stride"] == 2
+    out = tmp_path / "r.json"
+    assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--checkpoint",
+                 str(act), "--context-checkpoint", str(ctx), "--stride", "4", "--windows",
+                 "padded", "--spread-windows", "3", "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    assert rep["windows"] == {"stride": 4, "first": 3, "last": "padded"}
+    r = rep["datasets"]["X_C,2"]
+    assert r["windows"] == rep["windows"]
+    assert np.isfinite(r["info_gain_nats"]) and r["entropy_spread_nats"] >= 0
+    assert r["entropy_spread_windows"] == 3
+    assert "windows stride 4, padded" in capsys.readouterr().out
