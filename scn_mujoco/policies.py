@@ -100,8 +100,8 @@ def _import_attribute(path: str) -> Any:
     if not module_name or not attr:
         raise ConfigError(f"policy import path {path!r} must look like package.module:factory")
     cwd = os.getcwd()
-    if cwd not in sys.path and "" not in sys.path:
-        sys.path.append(cwd)
+    if cwd not in sys.path and "" not in sys.path:  # as ``python -m`` does
+        sys.path.insert(0, cwd)
     try:
         module = importlib.import_module(module_name)
     except ScnError:

@@ -24,7 +24,6 @@ Entities (world frame, metres; open the file with ``rerun run.rrd``):
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -252,7 +251,7 @@ class _Logger:
 
 def write_recording(traj: Trajectory, path: str | Path, *, trail_steps: int = TRAIL_STEPS,
                     application_id: str = APP_ID) -> None:
-    """Write ``traj`` as a rerun recording to ``path`` (a temporary file renamed into place).
+    """Write ``traj`` as a rerun recording to ``path`` atomically (:mod:`scn_mujoco.io`).
 
     Args:
         traj: the episode (positions (T + 1, n, 2) [m], extras of shape (T, ...)).
@@ -265,15 +264,10 @@ def write_recording(traj: Trajectory, path: str | Path, *, trail_steps: int = TR
     """
     import rerun as rr
 
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ScnError(f"cannot write recording {path}: {exc}") from None
-    # A hidden sibling (same file system, so the rename is atomic; normal permissions).
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.rrd")
-    rec = rr.RecordingStream(application_id)
-    try:
+    from scn_mujoco.io import atomic_write
+
+    def write(tmp: Path) -> None:
+        rec = rr.RecordingStream(application_id)
         rec.save(tmp)
         log = _Logger(rec, traj, trail_steps)
         log.static()
@@ -283,11 +277,9 @@ def write_recording(traj: Trajectory, path: str | Path, *, trail_steps: int = TR
         log.extras()
         rec.flush()
         rec.disconnect()
+
+    def verify(tmp: Path) -> None:
         if tmp.stat().st_size == 0:
             raise ScnError(f"cannot write recording {path}: rerun wrote nothing")
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ScnError(f"cannot write recording {path}: {exc}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+
+    atomic_write(path, write, verify=verify, what="recording")
