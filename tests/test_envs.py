@@ -257,3 +257,31 @@ def test_bench_env_writes_its_report(tmp_path, capsys) -> None:
     assert main([*bad, "--json", str(tmp_path / "no.json")]) == 2
     assert "--repeats >= 3" in capsys.readouterr().err
     assert not (tmp_path / "no.json").exists()
+
+
+def test_the_example_planner_runs_through_the_environment(monkeypatch) -> None:
+    """examples/my_planner.py as the robot under test (scene() / action_for) and as a crowd."""
+    root = README.parent
+    monkeypatch.syspath_prepend(str(root))
+    from examples.my_planner import make
+
+    env = gymnasium.make("scn_mujoco/Hallway-v0", n_agents=3, crowd="sf")
+    u = env.unwrapped
+    env.reset(seed=2)
+    ep = u.episode
+    planner = make(ep.scenario, np.array([0]), ep.robots, {})
+    for _ in range(300):
+        action = u.action_for(planner.act(u.scene(), np.array([0])))
+        *_, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated
+    crowd_env = CrowdNavEnv(arena="hallway", n_agents=3, crowd="examples.my_planner:make,sf",
+                            max_steps=10)
+    crowd_env.reset(seed=2)
+    assert crowd_env.episode.names[1] == "examples.my_planner:make"
+    assert crowd_env.episode.policies[1].name == "potential_field"
+    for _ in range(10):
+        crowd_env.step(np.zeros(2, np.float32))
+    assert np.linalg.norm(crowd_env.episode.trajectory().positions[-1, 1]
+                          - crowd_env.episode.scenario.starts[1]) > 0.5  # the planner moved it
