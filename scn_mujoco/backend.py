@@ -27,6 +27,8 @@ import dataclasses
 import logging
 import multiprocessing as mp
 import os
+import re
+import socket
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
@@ -92,6 +94,8 @@ class BackendSpec:
         self.validate()
         if self.name == "ray":
             import_ray(local=self.ray_address is None)
+            if self.ray_address is not None:
+                check_reachable(self.ray_address)
 
     def resolved_workers(self) -> int:
         """``workers``, or the number of CPU cores when None."""
@@ -167,6 +171,24 @@ def _ray_call(fn: Callable[[Any], Any], worker_init: Callable[[], None], task: A
     return fn(task)
 
 
+def check_reachable(address: str, timeout: float = 10.0) -> None:
+    """Raise BackendError unless ``HOST:PORT`` accepts a TCP connection within ``timeout`` [s].
+
+    (Ray itself retries an unreachable address for minutes.) ``auto`` and other forms are left
+    to Ray, which refuses them at once when it finds no cluster.
+    """
+    match = re.fullmatch(r"\[?([^\[\]]+?)\]?:(\d{1,5})", address.strip())
+    if match is None:
+        return
+    host, port = match.group(1), int(match.group(2))
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise BackendError(f"cannot reach Ray at {address} ({exc.strerror or exc}); start it "
+                           "with `ray start --head` or check --ray-address") from None
+
+
 def import_ray(*, local: bool) -> Any:
     """Import ray (a private local instance: bound to loopback, no usage statistics).
 
@@ -208,6 +230,8 @@ class RayBackend(Backend):
                                       "logging_level": logging.WARNING}
             if address is None:
                 kwargs["num_cpus"] = workers if workers is not None else (os.cpu_count() or 1)
+            else:
+                check_reachable(address)
             try:
                 # "local": a new instance even when RAY_ADDRESS or a `ray start` is around.
                 self._ray.init(address=address or "local", **kwargs)

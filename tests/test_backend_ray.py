@@ -242,6 +242,23 @@ def test_bad_backend_options_are_one_line_exit_2(tmp_path: Path,
     assert not out.exists() and not partial_path(out).exists()
 
 
+@needs_ray
+def test_unreachable_ray_address_is_one_line_exit_2(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture):
+    import socket
+
+    with socket.socket() as s:  # a loopback port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "x.h5"
+    code = main(["dataset", "generate", "--arena", "atrium", "--agents", "3", "--experiments",
+                 "4", "--out", str(out), "--backend", "ray", "--ray-address",
+                 f"127.0.0.1:{port}", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and f"cannot reach Ray at 127.0.0.1:{port}" in err
+    assert not out.exists() and not partial_path(out).exists()
+
+
 def test_ray_missing_is_one_line_exit_2(tmp_path: Path):
     out = tmp_path / "x.h5"
     code = ("import sys; sys.modules['ray'] = None\n"
