@@ -24,7 +24,7 @@ The keys of ``[study]`` and ``[grid]`` are the options of ``scn-mujoco evaluate`
 (``max_steps`` is ``--max-steps``; a list value becomes a comma-separated one; ``true``/``false``
 set or leave a flag), so any option evaluate gains (``--planner``, ``--lambda``, ``--arrived``,
 ``--crowd``) can be swept without touching this module; ``out``, ``workers``, ``backend``,
-``ray_address`` and ``quiet`` belong to the ``sweep`` command itself. Cells are the product of the
+``ray_address``, ``quiet`` and ``dry_run`` belong to the ``sweep`` command itself. Cells are the product of the
 grid's values in the file's key order; each runs ``evaluate`` into ``OUT/cells/<cell name>``
 (resumable on its own) and is recorded, with its headline figures, in ``OUT/sweep.json``
 (rewritten atomically after every cell). A rerun of the same suite into the same ``OUT`` skips the
@@ -58,7 +58,7 @@ INDEX_NAME = "sweep.json"
 TABLES = ("sweep", "study", "grid", "datasets")
 SWEEP_KEYS = {"name": str, "description": str}
 #: Options of ``evaluate`` that the ``sweep`` command sets itself.
-RESERVED = ("out", "workers", "backend", "ray_address", "quiet", "help")
+RESERVED = ("out", "workers", "backend", "ray_address", "quiet", "dry_run", "help")
 DATASET_KEYS = {"arena": str, "agents": int, "experiments": int, "seed": int, "out": str,
                 "robot": str, "chunk_size": int}
 DATASET_REQUIRED = ("arena", "agents", "experiments", "out")

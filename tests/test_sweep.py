@@ -180,6 +180,7 @@ MALFORMED = [
     ("[grid]\nseed = [1, 1]\n", "grid.seed: a value is listed twice"),
     ("[grid]\nout = [\"a\"]\n", "grid.out: set by the sweep command itself"),
     ("[study]\nquiet = true\n", "study.quiet: set by the sweep command itself"),
+    ("[study]\ndry_run = true\n", "study.dry_run: set by the sweep command itself"),
     ("[study]\nseed = 1\n[grid]\nseed = [2]\n", "grid.seed: also set in [study]"),
     ("[sweep]\ntitle = \"x\"\n", "sweep.title: unknown key"),
     ("[study]\nseed = {a = 1}\n", "study.seed: expected a number"),
