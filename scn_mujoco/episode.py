@@ -102,9 +102,16 @@ class Episode:
         """Whether each agent has arrived, shape (n,)."""
         return self.simulator.arrived
 
-    def reset(self) -> Observation:
-        """Restart the scenario with fresh policies (planner state cleared); the first
-        observation."""
+    def reset(self, seed: int | None = None) -> Observation:
+        """Restart with fresh policies (planner state cleared); returns the first observation.
+
+        Args:
+            seed: a new scenario seed: the scenario ``config.replace(seed=seed)`` determines,
+                on the same compiled world (no recompilation). None: the same scenario again.
+        """
+        if seed is not None and seed != self.config.seed:
+            self.config = self.config.replace(seed=seed)
+            self.scenario = make_scenario(self.config, self.scenario.arena)
         self.policies = make_policies(self.names, self.scenario, self.robots,
                                       checkpoint=self.config.checkpoint,
                                       options=self.config.options, dt=self.config.dt)
@@ -125,7 +132,9 @@ class Episode:
         return self.simulator.trajectory()
 
     def run(self) -> Trajectory:
-        """The whole episode from its start (the first run uses the policies as built)."""
+        """The whole episode from its start (policies rebuilt if it ran or stepped before)."""
+        if self.simulator.started:
+            self.reset()
         return self.simulator.run()
 
 

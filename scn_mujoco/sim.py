@@ -136,6 +136,11 @@ class Simulator:
         return self.observation()
 
     @property
+    def started(self) -> bool:
+        """Whether :meth:`reset` has been called (the loop has state)."""
+        return self._started
+
+    @property
     def arrived(self) -> np.ndarray:
         """Whether each agent has reached its goal region, shape (n,)."""
         return self.recorder.arrived

@@ -134,3 +134,17 @@ def test_trajectory_round_trip_keeps_radii_outline_rule(tmp_path) -> None:
     assert back.radii[1] != 0.25
     assert back.outline.shape == (5, 2) and np.abs(back.outline).max(axis=0).tolist() == [6, 2]
     assert back.arrival_rule == "stay" and back.robots == ["disc", "square"]
+
+
+def test_reset_with_a_seed_equals_a_fresh_build() -> None:
+    cfg = RunConfig(n_agents=3, seed=0, max_steps=15)
+    ep = build_episode(cfg)
+    world = ep.world
+    first = ep.run()
+    ep.reset(seed=7)
+    again = ep.run()
+    assert ep.world is world and again.seed == 7
+    fresh = run_episode(cfg.replace(seed=7))
+    assert np.array_equal(again.positions, fresh.positions)
+    assert not np.array_equal(again.positions[0], first.positions[0])
+    assert np.array_equal(world.model.geom("goal0").pos[:2], fresh.goals[0])

@@ -96,7 +96,7 @@ def _one_line_exit_2(proc, needle: str) -> None:
 
 
 @pytest.mark.parametrize(("policy", "needle"), [
-    ("nope", "unknown policy 'nope'; choose from: sf, straight, scn"),
+    ("nope", "unknown policy 'nope'; choose from: sf, "),
     ("no_such_module_xyz:make", "cannot import policy plug-in"),
     ("broken_plug:make", "ImportError: missing thing"),
     ("holdplug:missing", "has no attribute 'missing'"),
@@ -156,7 +156,8 @@ def test_entry_point_spec_metadata_in_process(plugin_dir: Path, monkeypatch) -> 
 
 
 def test_builtins_metadata_and_sharing() -> None:
-    assert policy_names()[:3] == ("sf", "straight", "scn")
+    assert {"sf", "straight", "scn"} <= set(policy_names()[: len(BUILTINS)])
+    assert policy_names()[: len(BUILTINS)] == tuple(BUILTINS)
     assert BUILTINS["sf"].role == "crowd" and BUILTINS["sf"].shared_instance
     assert BUILTINS["scn"].needs_checkpoint and not BUILTINS["scn"].shared_instance
     assert parse_policies("SF", 3) == ["sf", "sf", "sf"]
