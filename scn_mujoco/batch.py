@@ -1,10 +1,14 @@
 """Many social-force episodes in lock-step: the dataset generator's engine.
 
-All episodes share one arena, agent count and robot model. Each has its own ``MjModel`` copy
-(arrived agents are taken out of collision per episode) and ``MjData``. Every control step the
-social force is computed for all episodes and agents in one vectorised call, and each episode's
+All episodes share one arena, agent count and robot model, and one compiled world
+(:class:`BatchRunner`, kept per process by :func:`run_social_force_batch`): one ``MjModel``
+whose collision switches are set per episode before it steps (arrived agents are taken out of
+collision per episode), and a pool of ``MjData`` reset and reused from call to call. Episodes run
+in lanes of at most :data:`LANES` at a time (bounding memory); every control step the social force
+is computed for all episodes and agents of a lane in one vectorised call, and each episode's
 physics advances ``substeps`` steps inside MuJoCo (``mj_step(..., nstep)``), so the per-step
-Python cost is shared by the whole batch and the loop runs close to the bare physics rate.
+Python cost is shared by the lane and the loop runs close to the bare physics rate. Episodes
+evolve independently, so results do not depend on the lane size or on what ran before.
 
 Differences from :class:`scn_mujoco.sim.Simulator`, which records everything for one episode:
 contacts are counted at control-step ends only, and MuJoCo warnings are checked once per episode
@@ -16,7 +20,6 @@ apply the same forces, so a scenario gives the same trajectory in both (tested).
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections.abc import Sequence
 
@@ -30,6 +33,11 @@ from scn_mujoco.recorder import PhysicsMonitor, arrived_within, has_robot_contac
 from scn_mujoco.robots import ACTUATOR_MOTOR, ACTUATOR_VELOCITY, RobotSpec
 from scn_mujoco.scenarios import Scenario
 from scn_mujoco.world import World
+
+#: Episodes stepped in lock-step at a time (one MjData each, ~0.5 MB for 4 discs).
+LANES = 64
+#: Compiled worlds kept per process by :func:`run_social_force_batch`.
+_MAX_RUNNERS = 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,108 +53,200 @@ class EpisodeResult:
         return int(self.positions.shape[0] - 1)
 
 
+class BatchRunner:
+    """Runs social-force episodes of one arena, agent count and robot on one compiled world.
+
+    Args:
+        scenario: any scenario of the arena and agent count (composes the world).
+        robot: the robot model of every agent (motor or velocity actuators).
+        lanes: episodes stepped together at most (memory: one ``MjData`` per lane).
+    """
+
+    def __init__(self, scenario: Scenario, robot: RobotSpec, lanes: int = LANES) -> None:
+        if robot.actuator_kind not in (ACTUATOR_MOTOR, ACTUATOR_VELOCITY):
+            raise ConfigError(
+                f"the batch runner drives motor or velocity actuators, robot {robot.name!r} has"
+                f" {robot.actuator_kind}"
+            )
+        if lanes < 1:
+            raise ConfigError(f"lanes must be positive, got {lanes}")
+        self.arena = scenario.arena
+        self.n = scenario.n_agents
+        self.robot = robot
+        self.lanes = int(lanes)
+        self.world = World(scenario.arena, [robot] * self.n, scenario.starts, scenario.goals)
+        w = self.world
+        idx = w.index
+        m = w.model
+        self._acts = idx.actuator[:, :2].ravel()
+        self._gear = m.actuator_gear[self._acts, 0]
+        self._base_xy = m.body_pos[idx.body, :2]
+        # Collision switches: all collidable, and with agent a's footprint off (per agent).
+        self._contype = m.geom_contype.copy()
+        self._conaffinity = m.geom_conaffinity.copy()
+        self._switches: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._bits = 1 << np.arange(self.n)
+        self._datas: list[mujoco.MjData] = []
+        self._views: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        # Flat indices of the bases' (x, y) in xpos and of the slide joints in qvel.
+        self._xy_flat = (idx.body[:, None] * 3 + np.arange(2)).ravel()
+        self._slides_flat = idx.dof[:, :2].ravel()
+
+    def _data(self, j: int) -> mujoco.MjData:
+        while len(self._datas) <= j:
+            d = mujoco.MjData(self.world.model)
+            self._datas.append(d)
+            # Views made once (each attribute access builds a new array).
+            self._views.append((d.ctrl, d.xpos.reshape(-1), d.qvel))
+        return self._datas[j]
+
+    def run(self, scenarios: Sequence[Scenario], max_steps: int | None = None
+            ) -> list[EpisodeResult]:
+        """Run every scenario (of this runner's arena and n); one result per scenario."""
+        if any(s.n_agents != self.n or s.arena != self.arena for s in scenarios):
+            raise ConfigError("a batch needs scenarios of one arena and one agent count")
+        T = int(max_steps if max_steps is not None else round(TIME_LIMIT / self.world.dt))
+        out: list[EpisodeResult] = []
+        for s0 in range(0, len(scenarios), self.lanes):
+            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T))
+        return out
+
+    def _set_collisions(self, key: int) -> None:
+        """Load one episode's collision switches: agent a out of collision where bit a of
+        ``key`` is set (its arrived agents)."""
+        switches = self._switches.get(key)
+        if switches is None:
+            contype, conaffinity = self._contype.copy(), self._conaffinity.copy()
+            for a in range(self.n):
+                if key >> a & 1:
+                    contype[self.world.agent_collision_geoms[a]] = 0
+                    conaffinity[self.world.agent_collision_geoms[a]] = 0
+            switches = self._switches[key] = (contype, conaffinity)
+        m = self.world.model
+        m.geom_contype[:] = switches[0]
+        m.geom_conaffinity[:] = switches[1]
+
+    def _run_lane(self, scenarios: Sequence[Scenario], T: int) -> list[EpisodeResult]:
+        w = self.world
+        m = w.model
+        dt = w.dt
+        n = self.n
+        B = len(scenarios)
+        idx = w.index
+        body = idx.body
+        datas = [self._data(j) for j in range(B)]
+        self._set_collisions(0)
+        for d, s in zip(datas, scenarios, strict=True):
+            mujoco.mj_resetData(m, d)
+            d.qpos[idx.qpos[:, :2]] = s.starts - self._base_xy
+            mujoco.mj_forward(m, d)
+        monitors = [PhysicsMonitor(d, f"scenario seed {s.seed}: ")
+                    for d, s in zip(datas, scenarios, strict=True)]
+        goals = np.stack([s.goals for s in scenarios])  # (B, n, 2)
+        params = stack_batch_params(scenarios)
+        v_max = params["v_max"]
+        mass = w.masses  # (n,)
+        goal_radius = np.array([s.goal_radius for s in scenarios])[:, None]
+
+        positions = np.empty((T + 1, B, n, 2))
+        vel = np.zeros((B, n, 2))
+        for b, d in enumerate(datas):
+            positions[0, b] = d.xpos[body, :2]
+        arrived = arrived_within(positions[0], goals, goal_radius)
+        arrival = np.where(arrived, 0, -1)
+        running = ~arrived.all(axis=1)
+        end_step = np.where(running, T, 0)
+        contact_steps = np.zeros(B, dtype=np.int64)
+        velocity_actuated = self.robot.actuator_kind == ACTUATOR_VELOCITY
+        substeps = w.substeps
+        ctrl_full = np.zeros((B, m.nu))  # hinge actuators stay at 0
+        views = self._views
+        xy_flat, slides_flat = self._xy_flat, self._slides_flat
+        pos_flat = positions.reshape(T + 1, B, n * 2)
+        vel_flat = vel.reshape(B, n * 2)
+        loaded = 0  # the collision switches loaded in the model (bits: agents out)
+        for k in range(T):
+            live = np.flatnonzero(running)
+            if len(live) == 0:
+                break
+            pos = positions[k, live]
+            acc = social_accelerations(pos, vel[live], goals[live],
+                                       {key: (a[live] if isinstance(a, np.ndarray) else a)
+                                        for key, a in params.items()},
+                                       w.arena, ignore=arrived[live])
+            v_next = capped_velocity(vel[live], acc, dt, v_max[live])
+            v_next[arrived[live]] = 0.0  # arrived agents brake to rest and stay put
+            if velocity_actuated:
+                ctrl = v_next.reshape(len(live), -1)
+            else:
+                ctrl = (mass[None, :, None] * (v_next - vel[live]) / dt).reshape(len(live), -1)
+            ctrl_full[:len(live), self._acts] = ctrl / self._gear
+            keys = (arrived[live] @ self._bits).tolist()
+            # Episodes with the same switches step one after another (they are independent).
+            for j in sorted(range(len(live)), key=keys.__getitem__):
+                b = live[j]
+                d = datas[b]
+                ctrl_v, xpos_v, qvel_v = views[b]
+                if keys[j] != loaded:
+                    loaded = keys[j]
+                    self._set_collisions(loaded)
+                ctrl_v[:] = ctrl_full[j]
+                mujoco.mj_step(m, d, nstep=substeps)
+                np.take(xpos_v, xy_flat, out=pos_flat[k + 1, b])
+                np.take(qvel_v, slides_flat, out=vel_flat[b])
+                if d.ncon:
+                    contact_steps[b] += has_robot_contact(d, idx.geom_agent)
+            positions[k + 1, ~running] = positions[k, ~running]
+            if not np.isfinite(positions[k + 1, live]).all():
+                bad = live[~np.isfinite(positions[k + 1, live]).all(axis=(1, 2))][0]
+                monitors[bad].check(k + 1, dt, finite=False)
+            now = arrived_within(positions[k + 1], goals, goal_radius)
+            newly = now & ~arrived & running[:, None]
+            arrival[newly] = k + 1
+            arrived |= now & running[:, None]
+            finished = running & arrived.all(axis=1)
+            end_step[finished] = k + 1
+            running &= ~finished
+        self._set_collisions(0)
+        for b, monitor in enumerate(monitors):  # counters accumulate: none is missed
+            monitor.check(int(end_step[b]), dt, finite=True)
+        return [
+            EpisodeResult(
+                positions=positions[: end_step[b] + 1, b].copy(),
+                arrival_steps=arrival[b].astype(np.int64),
+                robot_contact_steps=int(contact_steps[b]),
+            )
+            for b in range(B)
+        ]
+
+
+_RUNNERS: dict[tuple, BatchRunner] = {}
+
+
+def batch_runner(scenario: Scenario, robot: RobotSpec) -> BatchRunner:
+    """This process's runner for the scenario's arena and agent count and ``robot`` (cached)."""
+    key = (scenario.arena, scenario.n_agents, robot.path)
+    runner = _RUNNERS.get(key)
+    if runner is None:
+        if len(_RUNNERS) >= _MAX_RUNNERS:
+            _RUNNERS.pop(next(iter(_RUNNERS)))
+        runner = _RUNNERS[key] = BatchRunner(scenario, robot)
+    return runner
+
+
 def run_social_force_batch(
     scenarios: Sequence[Scenario], robot: RobotSpec, *, max_steps: int | None = None
 ) -> list[EpisodeResult]:
-    """Run every scenario with all agents on social force; returns one result per scenario."""
+    """Run every scenario with all agents on social force; returns one result per scenario.
+
+    Uses this process's :class:`BatchRunner` for the arena, n and robot (compiled once).
+    """
     if not scenarios:
         return []
     first = scenarios[0]
-    n = first.n_agents
-    if any(s.n_agents != n or s.arena != first.arena for s in scenarios):
+    if any(s.n_agents != first.n_agents or s.arena != first.arena for s in scenarios):
         raise ConfigError("a batch needs scenarios of one arena and one agent count")
-    if robot.actuator_kind not in (ACTUATOR_MOTOR, ACTUATOR_VELOCITY):
-        raise ConfigError(
-            f"the batch runner drives motor or velocity actuators, robot {robot.name!r} has"
-            f" {robot.actuator_kind}"
-        )
-    world = World(first.arena, [robot] * n, first.starts, first.goals)
-    dt = world.dt
-    T = int(max_steps if max_steps is not None else round(TIME_LIMIT / dt))
-    B = len(scenarios)
-    idx = world.index
-    body = idx.body
-    slides = idx.dof[:, :2]
-    acts = idx.actuator[:, :2].ravel()
-    gear = world.model.actuator_gear[acts, 0]
-    hinge_acts = idx.actuator[:, 2]
-    hinge_acts = hinge_acts[hinge_acts >= 0]
-    base_xy = world.model.body_pos[body, :2]
-    collision_geoms = world.agent_collision_geoms  # per agent
-
-    models = [copy.copy(world.model) for _ in range(B)]
-    datas = [mujoco.MjData(m) for m in models]
-    monitors = [PhysicsMonitor(d, f"scenario seed {s.seed}: ")
-                for d, s in zip(datas, scenarios, strict=True)]
-    goals = np.stack([s.goals for s in scenarios])  # (B, n, 2)
-    params = stack_batch_params(scenarios)
-    v_max = params["v_max"]
-    mass = world.masses  # (n,)
-    goal_radius = np.array([s.goal_radius for s in scenarios])[:, None]
-    for d, s in zip(datas, scenarios, strict=True):
-        d.qpos[idx.qpos[:, :2]] = s.starts - base_xy
-        mujoco.mj_forward(world.model, d)
-
-    positions = np.empty((T + 1, B, n, 2))
-    vel = np.zeros((B, n, 2))
-    for b, d in enumerate(datas):
-        positions[0, b] = d.xpos[body, :2]
-    arrived = arrived_within(positions[0], goals, goal_radius)
-    arrival = np.where(arrived, 0, -1)
-    running = ~arrived.all(axis=1)
-    end_step = np.where(running, T, 0)
-    contact_steps = np.zeros(B, dtype=np.int64)
-    velocity_actuated = robot.actuator_kind == ACTUATOR_VELOCITY
-    substeps = world.substeps
-    for k in range(T):
-        live = np.flatnonzero(running)
-        if len(live) == 0:
-            break
-        pos = positions[k, live]
-        acc = social_accelerations(pos, vel[live], goals[live],
-                                   {key: (a[live] if isinstance(a, np.ndarray) else a)
-                                    for key, a in params.items()},
-                                   world.arena, ignore=arrived[live])
-        v_next = capped_velocity(vel[live], acc, dt, v_max[live])
-        v_next[arrived[live]] = 0.0  # arrived agents brake to rest and stay put
-        if velocity_actuated:
-            ctrl = v_next.reshape(len(live), -1)
-        else:
-            ctrl = (mass[None, :, None] * (v_next - vel[live]) / dt).reshape(len(live), -1)
-        ctrl = ctrl / gear
-        for j, b in enumerate(live):
-            m, d = models[b], datas[b]
-            d.ctrl[acts] = ctrl[j]
-            d.ctrl[hinge_acts] = 0.0
-            mujoco.mj_step(m, d, nstep=substeps)
-            positions[k + 1, b] = d.xpos[body, :2]
-            vel[b] = d.qvel[slides]
-            if d.ncon:
-                contact_steps[b] += has_robot_contact(d, idx.geom_agent)
-        positions[k + 1, ~running] = positions[k, ~running]
-        if not np.isfinite(positions[k + 1, live]).all():
-            bad = live[~np.isfinite(positions[k + 1, live]).all(axis=(1, 2))][0]
-            monitors[bad].check(k + 1, dt, finite=False)
-        now = arrived_within(positions[k + 1], goals, goal_radius)
-        newly = now & ~arrived & running[:, None]
-        arrival[newly] = k + 1
-        for b, a in zip(*np.nonzero(newly), strict=True):
-            models[b].geom_contype[collision_geoms[a]] = 0
-            models[b].geom_conaffinity[collision_geoms[a]] = 0
-        arrived |= now & running[:, None]
-        finished = running & arrived.all(axis=1)
-        end_step[finished] = k + 1
-        running &= ~finished
-    for b, monitor in enumerate(monitors):  # counters accumulate: none is missed
-        monitor.check(int(end_step[b]), dt, finite=True)
-    return [
-        EpisodeResult(
-            positions=positions[: end_step[b] + 1, b].copy(),
-            arrival_steps=arrival[b].astype(np.int64),
-            robot_contact_steps=int(contact_steps[b]),
-        )
-        for b in range(B)
-    ]
+    return batch_runner(first, robot).run(scenarios, max_steps)
 
 
 def stack_batch_params(scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:

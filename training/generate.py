@@ -103,8 +103,8 @@ class DatasetSpec:
 
 
 @dataclasses.dataclass(frozen=True)
-class ChunkResult:
-    """One generated chunk, experiments [start, stop) (C of them), in the file's layout."""
+class SimulatedChunk:
+    """One simulated chunk, experiments [start, stop) (C of them), in the file's layout."""
 
     start: int
     stop: int
@@ -116,6 +116,12 @@ class ChunkResult:
     arrival_steps: np.ndarray  #: (C, n) int32
     lengths: np.ndarray  #: (C,) int32
     robot_contact_steps: np.ndarray  #: (C,) int32
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkResult(SimulatedChunk):
+    """A simulated chunk with its labels."""
+
     label_tokens: np.ndarray  #: (C, n, T_MAX, K) int8
     label_status: np.ndarray  #: (C, n, T_MAX) int8
 
@@ -154,44 +160,58 @@ def _robot(name: str) -> RobotSpec:
     return load_robot(name)
 
 
-def simulate_chunk(spec: DatasetSpec, start: int, stop: int) -> ChunkResult:
-    """Run and label experiments [start, stop) of ``spec`` (the worker's job; pure function)."""
+def run_chunk(spec: DatasetSpec, start: int, stop: int) -> SimulatedChunk:
+    """Run experiments [start, stop) of ``spec`` (a worker's job; pure function).
+
+    The episodes run on this process's :class:`~scn_mujoco.batch.BatchRunner` (world compiled
+    and ``MjData`` allocated once per worker), straight into the file's position layout.
+    """
     arena = make_arena(spec.arena)
     n = spec.n_agents
     seeds = np.array([experiment_seed(spec.seed, e) for e in range(start, stop)], dtype=np.int64)
     scenarios = [scenario_from_seed(arena, n, int(s)) for s in seeds]
     results = run_social_force_batch(scenarios, _robot(spec.robot), max_steps=T_MAX - 1)
     c = stop - start
-    pos = np.empty((c, T_MAX, n, 2))
+    pos = np.empty((T_MAX, 2, n, c))  # the file's layout
     lengths = np.empty(c, dtype=np.int32)
     for j, r in enumerate(results):
         steps = r.n_steps
         lengths[j] = steps
-        pos[j, : steps + 1] = r.positions
-        pos[j, steps + 1 :] = r.positions[-1]  # hold every agent's last position
-    starts = np.stack([s.starts for s in scenarios])
-    goals = np.stack([s.goals for s in scenarios])
-    tokens, status = label_experiments(pos, starts, goals, lengths, T_p=T_P, T_h=T_H, K=K)
+        pos[: steps + 1, :, :, j] = r.positions.transpose(0, 2, 1)
+        pos[steps + 1 :, :, :, j] = r.positions[-1].T  # hold every agent's last position
     params = np.array([[[getattr(p, k) for k in SF_FIELDS] for p in s.sf_params]
                        for s in scenarios], dtype=np.float64)
-    return ChunkResult(
+    return SimulatedChunk(
         start=start,
         stop=stop,
-        positions=np.ascontiguousarray(pos.transpose(1, 3, 2, 0)),
-        starts=starts,
-        goals=goals,
+        positions=pos,
+        starts=np.stack([s.starts for s in scenarios]),
+        goals=np.stack([s.goals for s in scenarios]),
         experiment_seed=seeds,
         sf_params=params,
         arrival_steps=np.stack([r.arrival_steps for r in results]).astype(np.int32),
         lengths=lengths,
         robot_contact_steps=np.array([r.robot_contact_steps for r in results], dtype=np.int32),
-        label_tokens=tokens,
-        label_status=status,
     )
 
 
-def _run_task(task: tuple[DatasetSpec, int, int]) -> ChunkResult:
-    return simulate_chunk(*task)
+def label_chunk(sim: SimulatedChunk) -> ChunkResult:
+    """Label every window of a simulated chunk (done where the file is written: the labelling
+    kernel is fast, and keeping its compiler out of the workers keeps them small)."""
+    pos = sim.positions.transpose(3, 0, 2, 1)  # (C, T_MAX, n, 2) view
+    tokens, status = label_experiments(pos, sim.starts, sim.goals, sim.lengths, T_p=T_P,
+                                       T_h=T_H, K=K)
+    fields = {f.name: getattr(sim, f.name) for f in dataclasses.fields(SimulatedChunk)}
+    return ChunkResult(**fields, label_tokens=tokens, label_status=status)
+
+
+def simulate_chunk(spec: DatasetSpec, start: int, stop: int) -> ChunkResult:
+    """Run and label experiments [start, stop) of ``spec`` (pure function)."""
+    return label_chunk(run_chunk(spec, start, stop))
+
+
+def _run_task(task: tuple[DatasetSpec, int, int]) -> SimulatedChunk:
+    return run_chunk(*task)
 
 
 def _identity_attrs(spec: DatasetSpec, arena: Arena) -> dict[str, Any]:
@@ -294,6 +314,19 @@ def _results(
     spec: DatasetSpec, chunks: list[tuple[int, int]], workers: int,
     backend: BackendSpec | None = None,
 ) -> Iterator[ChunkResult]:
+    """The labelled chunks, in order (simulated by the workers, labelled here)."""
+    sims = _simulated(spec, chunks, workers, backend)
+    try:
+        for sim in sims:
+            yield label_chunk(sim)
+    finally:
+        sims.close()  # ends the workers when the caller stops early
+
+
+def _simulated(
+    spec: DatasetSpec, chunks: list[tuple[int, int]], workers: int,
+    backend: BackendSpec | None = None,
+) -> Iterator[SimulatedChunk]:
     tasks = [(spec, a, b) for a, b in chunks]
     if tasks and backend is not None and backend.name != "local":
         with make_backend(dataclasses.replace(backend, workers=workers)) as runner:
