@@ -47,6 +47,10 @@ class EpisodeResult:
     positions: np.ndarray
     arrival_steps: np.ndarray
     robot_contact_steps: int
+    #: with ``record_controls``: (K, nu) actuator controls of each step (else None)
+    controls: np.ndarray | None = None
+    #: with ``record_controls``: (K,) collision switches of each step (bit a: agent a out)
+    switch_keys: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -100,16 +104,43 @@ class BatchRunner:
             self._views.append((d.ctrl, d.xpos.reshape(-1), d.qvel))
         return self._datas[j]
 
-    def run(self, scenarios: Sequence[Scenario], max_steps: int | None = None
-            ) -> list[EpisodeResult]:
-        """Run every scenario (of this runner's arena and n); one result per scenario."""
+    def run(self, scenarios: Sequence[Scenario], max_steps: int | None = None, *,
+            record_controls: bool = False) -> list[EpisodeResult]:
+        """Run every scenario (of this runner's arena and n); one result per scenario.
+
+        ``record_controls`` also returns each episode's controls and collision switches per
+        step (what :meth:`replay` needs to redo its physics).
+        """
         if any(s.n_agents != self.n or s.arena != self.arena for s in scenarios):
             raise ConfigError("a batch needs scenarios of one arena and one agent count")
         T = int(max_steps if max_steps is not None else round(TIME_LIMIT / self.world.dt))
         out: list[EpisodeResult] = []
         for s0 in range(0, len(scenarios), self.lanes):
-            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T))
+            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T, record_controls))
         return out
+
+    def replay(self, scenario: Scenario, result: EpisodeResult) -> np.ndarray:
+        """Redo an episode's physics from its recorded controls, one ``mj_step(nstep)`` per
+        control step and nothing else (the physics limit of the loop); returns the final base
+        positions (n, 2) [m]."""
+        if result.controls is None or result.switch_keys is None:
+            raise ConfigError("replay needs a result run with record_controls=True")
+        m = self.world.model
+        d = self._data(0)
+        idx = self.world.index
+        mujoco.mj_resetData(m, d)
+        d.qpos[idx.qpos[:, :2]] = scenario.starts - self._base_xy
+        mujoco.mj_forward(m, d)
+        substeps = self.world.substeps
+        loaded = -1
+        for c, key in zip(result.controls, result.switch_keys.tolist(), strict=True):
+            if key != loaded:
+                loaded = key
+                self._set_collisions(key)
+            d.ctrl[:] = c
+            mujoco.mj_step(m, d, nstep=substeps)
+        self._set_collisions(0)
+        return d.xpos[idx.body, :2].copy()
 
     def _set_collisions(self, key: int) -> None:
         """Load one episode's collision switches: agent a out of collision where bit a of
@@ -126,7 +157,8 @@ class BatchRunner:
         m.geom_contype[:] = switches[0]
         m.geom_conaffinity[:] = switches[1]
 
-    def _run_lane(self, scenarios: Sequence[Scenario], T: int) -> list[EpisodeResult]:
+    def _run_lane(self, scenarios: Sequence[Scenario], T: int, record: bool
+                  ) -> list[EpisodeResult]:
         w = self.world
         m = w.model
         dt = w.dt
@@ -163,6 +195,8 @@ class BatchRunner:
         views = self._views
         xy_flat, slides_flat = self._xy_flat, self._slides_flat
         pos_flat = positions.reshape(T + 1, B, n * 2)
+        ctrl_log = np.zeros((T, B, m.nu)) if record else None
+        key_log = np.zeros((T, B), dtype=np.int64) if record else None
         vel_flat = vel.reshape(B, n * 2)
         loaded = 0  # the collision switches loaded in the model (bits: agents out)
         for k in range(T):
@@ -191,6 +225,9 @@ class BatchRunner:
                     loaded = keys[j]
                     self._set_collisions(loaded)
                 ctrl_v[:] = ctrl_full[j]
+                if record:
+                    ctrl_log[k, b] = ctrl_full[j]
+                    key_log[k, b] = keys[j]
                 mujoco.mj_step(m, d, nstep=substeps)
                 np.take(xpos_v, xy_flat, out=pos_flat[k + 1, b])
                 np.take(qvel_v, slides_flat, out=vel_flat[b])
@@ -215,6 +252,8 @@ class BatchRunner:
                 positions=positions[: end_step[b] + 1, b].copy(),
                 arrival_steps=arrival[b].astype(np.int64),
                 robot_contact_steps=int(contact_steps[b]),
+                controls=ctrl_log[: end_step[b], b].copy() if record else None,
+                switch_keys=key_log[: end_step[b], b].copy() if record else None,
             )
             for b in range(B)
         ]

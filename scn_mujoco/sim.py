@@ -4,9 +4,13 @@ Every control step (``world.dt``, 0.2 s by default) each policy is asked once fo
 agents that have not arrived (agents whose command is given from outside, see
 :meth:`Simulator.step`, are left out); forces go to the actuators directly, velocity commands
 through each robot's :class:`~scn_mujoco.controllers.velocity.VelocityController` (mink IK) and
-the actuator driver. MuJoCo then integrates ``dt / physics_timestep`` substeps. After every
-substep the contact list is scanned (only when MuJoCo reports contacts) for robot-robot and
-robot-wall pairs.
+the actuator driver. MuJoCo then integrates ``dt / physics_timestep`` substeps. Every
+substep's contact list is scanned for robot-robot and robot-wall pairs. Where no actuator
+tracks a target inside the step, the substeps run as one ``mj_step(..., nstep)`` call from a
+saved state (``mj_getState``, ``mjSTATE_INTEGRATION``) with MuJoCo's contact high-water mark
+``data.maxuse_con`` zeroed; if it shows that some substep had contacts, the state is restored
+and the step is redone one substep at a time with a scan after each (the same physics, bit for
+bit, so the result does not depend on the path; contacts occur in a few % of steps).
 
 Arrived agents brake to rest. What else they do is the arrival rule (``arrival``):
 
@@ -37,6 +41,9 @@ from scn_mujoco.robots import RobotSpec
 from scn_mujoco.scenarios import Scenario
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.world import World
+
+#: The state saved before a one-call step: everything the integration depends on.
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 class StepResult(NamedTuple):
@@ -71,6 +78,8 @@ class Simulator:
         max_steps: time limit in control steps (default ``TIME_LIMIT / dt``).
         arrival: arrival rule, ``leave`` or ``stay`` (see the module docstring).
         policy_names: names recorded in the trajectory (default each policy's ``name``).
+        substep_scan: always step and scan substep by substep (the reference for the one-call
+            path; same trajectory and contacts, slower).
     """
 
     def __init__(
@@ -82,6 +91,7 @@ class Simulator:
         max_steps: int | None = None,
         arrival: str = "leave",
         policy_names: Sequence[str] | None = None,
+        substep_scan: bool = False,
     ) -> None:
         from scn_mujoco.constants import TIME_LIMIT
 
@@ -106,6 +116,9 @@ class Simulator:
             groups.setdefault(id(p), []).append(i)
         self.groups = [(self.policies[ids[0]], np.array(ids)) for ids in groups.values()]
         self.driver = ActuatorDriver(world)
+        self.substep_scan = bool(substep_scan)
+        self._state = np.empty(mujoco.mj_stateSize(world.model, _STATE))
+        self.fast_steps = 0  # control steps run as one mj_step(nstep) call
         self._velocity_controllers: dict[int, VelocityController] = {}
         self.monitor = PhysicsMonitor(world.data)
         self.recorder = Recorder(world.n_agents, self.max_steps, scenario.goals,
@@ -219,12 +232,22 @@ class Simulator:
             brake = -w.masses[stopped, None] * rec.velocities[k][stopped] / dt
             driver.apply_forces(stopped, brake, dt)
 
-        # Physics: substeps, contact scan after each one (cheap when ncon == 0).
+        # Physics: all substeps in one call unless some substep had contacts (then redone from
+        # the saved state with a scan after each substep; see the module docstring).
         step_contacts: dict[tuple[int, int], float] = {}
         tracking = driver.needs_tracking
         chunk = driver.tracking_steps if tracking else 1
         done = 0
         m = w.model
+        if not tracking and not self.substep_scan:
+            mujoco.mj_getState(m, d, self._state, _STATE)
+            d.maxuse_con = 0
+            mujoco.mj_step(m, d, nstep=w.substeps)
+            if d.maxuse_con == 0:
+                done = w.substeps
+                self.fast_steps += 1
+            else:
+                mujoco.mj_setState(m, d, self._state, _STATE)
         while done < w.substeps:
             h = min(chunk, w.substeps - done)
             if tracking:  # feedback of actuators tracking velocity targets, every chunk

@@ -40,3 +40,17 @@ def test_run_social_force_batch_keeps_one_runner_per_world() -> None:
     second = run_social_force_batch(scs, disc, max_steps=10)
     for a, b in zip(first, second, strict=True):
         np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_replay_of_recorded_controls_reproduces_the_episode() -> None:
+    arena = make_arena("atrium")
+    disc = load_robot("disc")
+    scs = [scenario_from_seed(arena, 4, s) for s in range(3)]
+    runner = BatchRunner(scs[0], disc, lanes=2)
+    plain = runner.run(scs)
+    recorded = runner.run(scs, record_controls=True)
+    for sc, p, r in zip(scs, plain, recorded, strict=True):
+        np.testing.assert_array_equal(p.positions, r.positions)
+        assert p.controls is None and r.controls.shape == (r.n_steps, runner.world.model.nu)
+        assert r.switch_keys[0] == 0 and r.switch_keys[-1] > 0  # someone arrived before the end
+        np.testing.assert_array_equal(runner.replay(sc, r), r.positions[-1])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from scn_mujoco.commands import bench_labeller, bench_peers, bench_sim
+from scn_mujoco.commands import bench_dataset, bench_labeller, bench_peers, bench_sim
 from scn_mujoco.errors import ConfigError
 
 
@@ -24,6 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     pl.set_defaults(func=_bench_planner)
     bench_labeller.add_parser(bsub)
     bench_peers.add_parser(bsub)
+    bench_dataset.add_parser(bsub)
     _add_env_parser(bsub)
     from scn_mujoco.training.bench import add_train_bench
 
