@@ -8,7 +8,7 @@ control step and nothing else), timed from the parent. The subject is a whole
 :func:`~scn_mujoco.training.generate.generate_dataset` of the same experiments with
 ``--workers`` workers (start-up, simulation, labelling, HDF5 writing), into a temporary file.
 Limit and subject alternate over the repeats; each ratio is experiments/s over the limit's.
-The workers' peak memory is the largest resident set of any finished worker process.
+The workers' peak memory is the largest resident set of any finished generation worker.
 """
 
 from __future__ import annotations
@@ -112,6 +112,8 @@ def bench_dataset(args: argparse.Namespace) -> int:
             return r.experiments_per_s
 
         rates = interleaved({"physics_replay": limit, "generation": subject}, args.repeats)
+        # Children reaped so far: the generation workers only (the replay workers still run).
+        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     finally:
         for c in conns:
             try:
@@ -120,8 +122,6 @@ def bench_dataset(args: argparse.Namespace) -> int:
                 pass
         for proc in procs:
             proc.join(timeout=30)
-    # Children reaped so far: generation workers and now the replay workers.
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     fig = ratio_figures(rates, "physics_replay")
     gen = fig["generation"]["rate"]["median"]
     out = {

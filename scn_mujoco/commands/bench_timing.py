@@ -64,8 +64,13 @@ def write_report(path: str | Path | None, data: dict[str, Any]) -> None:
     """Write a benchmark's JSON atomically (creating its folder); nothing when ``path`` is None."""
     if path is None:
         return
+    import datetime
+    import os
+
     from scn_mujoco.study.config import write_json_atomic
 
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(p, data)
+    machine = {"cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+               "utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
+    write_json_atomic(p, {**data, "machine": machine})
