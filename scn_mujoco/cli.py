@@ -1,9 +1,18 @@
 """The ``scn-mujoco`` command line: one entry point, one module per subcommand group.
 
 Every subcommand module exposes ``add_parser(subparsers)`` which registers its parser and sets
-``func`` (a callable ``(argparse.Namespace) -> int``) as the parser default. Any
-:class:`~scn_mujoco.errors.ScnError` raised by a handler ends the program with one line on
-stderr and exit code 2 (the same code argparse uses for usage errors).
+``func`` (a callable ``(argparse.Namespace) -> int``) as the parser default.
+
+The error boundary (:func:`main`): every failure reaches the user as exactly one line on stderr.
+
+* :class:`~scn_mujoco.errors.ScnError` (our own, typed), ``OSError`` (with the file it names),
+  ``MemoryError`` and errors raised inside MuJoCo, dm_control, torch, h5py, safetensors,
+  imageio or rerun: one line ``scn-mujoco: error: ...``, exit code 2 (the code argparse uses for
+  usage errors).
+* Anything else is a bug: one line ``scn-mujoco: internal error: ...`` with the place it was
+  raised and a hint to run again with ``--debug``, exit code 1.
+* ``--debug`` (accepted anywhere on the command line, or ``SCN_MUJOCO_DEBUG=1``) prints the full
+  traceback as well.
 """
 
 from __future__ import annotations
@@ -12,7 +21,9 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 from scn_mujoco.errors import ScnError
 
@@ -37,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="scn-mujoco",
         description="Socially competent navigation on MuJoCo physics.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="print the full traceback of an error (accepted anywhere)")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in _COMMAND_MODULES:
         try:
@@ -64,21 +77,90 @@ def _check_mujoco_import() -> str | None:
     return None
 
 
+#: Packages whose exceptions are reported as errors (exit 2) rather than internal errors.
+_LIBRARIES = ("mujoco", "dm_control", "torch", "h5py", "safetensors", "imageio", "imageio_ffmpeg",
+              "rerun", "mink", "daqp")
+
+
+def one_line(text: str) -> str:
+    """``text`` with its lines joined by "; " (MuJoCo's compiler reports span several lines)."""
+    parts = [p.strip() for p in str(text).splitlines() if p.strip()]
+    return "; ".join(parts)
+
+
+def _raised_in(exc: BaseException) -> tuple[str | None, str]:
+    """(library the exception was raised in or None, "file:line" of the innermost frame)."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    module = type(exc).__module__.split(".")[0]
+    if module in _LIBRARIES:
+        lib: str | None = module
+    else:
+        lib = None
+    where = ""
+    if frames:
+        last = frames[-1]
+        where = f"{Path(last.filename).name}:{last.lineno}"
+        parts = Path(last.filename).parts
+        for name in _LIBRARIES:
+            if name in parts and ("site-packages" in parts or "dist-packages" in parts):
+                lib = lib or name
+    return lib, where
+
+
+def describe_error(exc: BaseException) -> tuple[str, int]:
+    """The one line reporting ``exc`` and the exit code (2 for errors, 1 for internal errors)."""
+    if isinstance(exc, ScnError):
+        return f"scn-mujoco: error: {one_line(str(exc))}", 2
+    if isinstance(exc, OSError):
+        reason = exc.strerror or one_line(str(exc)) or type(exc).__name__
+        names = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+        if names:
+            return f"scn-mujoco: error: {' -> '.join(names)}: {one_line(reason)}", 2
+        return f"scn-mujoco: error: {type(exc).__name__}: {one_line(reason)}", 2
+    if isinstance(exc, MemoryError):
+        return ("scn-mujoco: error: out of memory; choose smaller sizes (agents, steps,"
+                " experiments, batch size)", 2)
+    lib, where = _raised_in(exc)
+    text = one_line(str(exc)) or type(exc).__name__
+    if lib is not None:
+        return f"scn-mujoco: error: {lib}: {type(exc).__name__}: {text}", 2
+    return (f"scn-mujoco: internal error: {type(exc).__name__}: {text} (at {where}); run again"
+            " with --debug for the traceback", 1)
+
+
+def _split_debug(argv: Sequence[str] | None) -> tuple[list[str], bool]:
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = os.environ.get("SCN_MUJOCO_DEBUG", "") not in ("", "0")
+    if "--" in args:  # never look past an explicit end of options
+        head, tail = args[: args.index("--")], args[args.index("--"):]
+    else:
+        head, tail = args, []
+    if "--debug" in head:
+        debug = True
+        head = [a for a in head if a != "--debug"]
+    return head + tail, debug
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 success, 2 error, 1 internal error)."""
+    argv, debug = _split_debug(argv)
     problem = _check_mujoco_import()
     if problem:
-        print(f"scn-mujoco: error: {problem}", file=sys.stderr)
+        print(f"scn-mujoco: error: {one_line(problem)}", file=sys.stderr)
         return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ScnError as exc:
-        print(f"scn-mujoco: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("scn-mujoco: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        line, code = describe_error(exc)
+        if debug:
+            traceback.print_exception(exc, file=sys.stderr)
+        print(line, file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

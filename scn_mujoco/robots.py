@@ -9,7 +9,13 @@ The contract (README, "Robot model contract"):
 * geoms with non-zero contype/conaffinity form the footprint.
 
 :func:`load_robot` checks all of this on the MJCF (with dm_control.mjcf) and on the robot
-compiled alone, and raises :class:`RobotContractError` naming what is missing.
+compiled alone, and raises :class:`RobotContractError` naming what is missing. It then gives the
+robot a **dry run** (:func:`_dry_run`): one copy, alone and free (no floor, no walls), is pushed
+along x and then along y for ``DRY_RUN_TIME`` the way the controllers drive its actuator kind;
+a robot whose physics diverges or warns, or that travels less than ``DRY_RUN_MIN_TRAVEL`` (zero
+gear, a huge mass for its force range, a tiny kv), is refused with the reason. Whether a robot
+fits an arena (footprint versus start spacing, wall clearance of the starts and the corridor
+width) is :func:`check_fits`, called where the arena is known.
 """
 
 from __future__ import annotations
@@ -22,7 +28,9 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from scn_mujoco.constants import PHYSICS_TIMESTEP
 from scn_mujoco.errors import RobotContractError
+from scn_mujoco.recorder import last_warning_message, warning_names
 
 ROBOTS: dict[str, str] = {"disc": "disc.xml", "square": "square.xml"}
 
@@ -87,8 +95,11 @@ def _axis(joint: mjcf.Element) -> np.ndarray:
     return axis / max(np.linalg.norm(axis), 1e-12)
 
 
-def load_robot(name_or_path: str | Path) -> RobotSpec:
-    """Load a shipped robot by name or a user MJCF file and check it follows the contract."""
+def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
+    """Load a shipped robot by name or a user MJCF file and check it follows the contract.
+
+    ``dry_run=False`` skips :func:`_dry_run` (tests of the simulation's own fault detection).
+    """
     path = robot_path(name_or_path)
     try:
         root = mjcf.from_path(str(path))
@@ -171,7 +182,7 @@ def load_robot(name_or_path: str | Path) -> RobotSpec:
             planar.append(off + float(size[0]))
         else:
             planar.append(float(r))
-    return RobotSpec(
+    spec = RobotSpec(
         name=str(name_or_path) if str(name_or_path) in ROBOTS else path.stem,
         path=path,
         base=base.name,
@@ -181,3 +192,100 @@ def load_robot(name_or_path: str | Path) -> RobotSpec:
         footprint_radius=float(max(planar)),
         footprint_geoms=tuple(model.geom(int(g)).name for g in geoms),
     )
+    if dry_run:
+        _dry_run(model, spec, where)
+    return spec
+
+
+#: Length of each push of the dry run [s], its target speed [m/s] (motors: the force that gives
+#: this speed after the push, F = m v / T) and the least travel accepted per push [m].
+DRY_RUN_TIME = 1.0
+DRY_RUN_SPEED = 1.0
+DRY_RUN_MIN_TRAVEL = 0.1
+#: Travel above which a push counts as unstable [m] (a 1 m/s push cannot honestly go this far).
+DRY_RUN_MAX_TRAVEL = 50.0
+
+
+def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
+    """Push the robot compiled alone along x, then y; raise RobotContractError if it cannot move.
+
+    Args:
+        model: the robot compiled alone (its timestep is set to the project's physics timestep).
+        spec: what :func:`load_robot` found (joints, actuator kind, mass).
+        where: "robot file PATH", the start of every message.
+    """
+    model.opt.timestep = PHYSICS_TIMESTEP
+    steps = max(1, round(DRY_RUN_TIME / PHYSICS_TIMESTEP))
+    for axis, jname in zip("xy", spec.joints[:2], strict=True):
+        jid = model.joint(jname).id
+        qadr, vadr = model.jnt_qposadr[jid], model.jnt_dofadr[jid]
+        acts = np.flatnonzero((model.actuator_trnid[:, 0] == jid)
+                              & (model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)))
+        act = int(acts[0])
+        gear = float(model.actuator_gear[act, 0])
+        gear = gear if abs(gear) > 1e-12 else 1.0  # as the controllers do: gear 0 stays 0
+        kp = float(model.actuator_gainprm[act, 0])
+        kv = -float(model.actuator_biasprm[act, 2])
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        q0 = float(data.qpos[qadr])
+        for k in range(steps):
+            t = (k + 1) * PHYSICS_TIMESTEP
+            if spec.actuator_kind == ACTUATOR_MOTOR:
+                data.ctrl[act] = spec.mass * DRY_RUN_SPEED / DRY_RUN_TIME / gear
+            elif spec.actuator_kind == ACTUATOR_VELOCITY:
+                data.ctrl[act] = DRY_RUN_SPEED / gear
+            else:  # position: a reference moving at the target speed, with the kv offset
+                lead = kv / kp * DRY_RUN_SPEED if abs(kp) > 1e-12 else 0.0
+                data.ctrl[act] = (q0 + DRY_RUN_SPEED * t + lead) / gear
+            mujoco.mj_step(model, data)
+            state = np.concatenate([data.qpos, data.qvel])
+            warned = warning_names(data)
+            if not np.all(np.isfinite(state)) or warned:
+                what = ", ".join(warned) if warned else "a non-finite state"
+                message = last_warning_message()
+                what += f" ({message})" if message else ""
+                raise RobotContractError(
+                    f"{where}: fails the dry run: pushing it along {axis} gave {what} after"
+                    f" {t:.2f} s (unstable physics: check gear, kv/kp, damping, masses)")
+        travel = float(data.qpos[qadr] - q0)
+        speed = float(data.qvel[vadr])
+        if abs(travel) > DRY_RUN_MAX_TRAVEL or abs(speed) > DRY_RUN_MAX_TRAVEL:
+            raise RobotContractError(
+                f"{where}: fails the dry run: a {DRY_RUN_SPEED:g} m/s push along {axis} sent it"
+                f" {travel:.3g} m at {speed:.3g} m/s in {DRY_RUN_TIME:g} s (unstable actuation)")
+        if travel < DRY_RUN_MIN_TRAVEL:
+            raise RobotContractError(
+                f"{where}: fails the dry run: it cannot move: a {DRY_RUN_TIME:g} s push along"
+                f" {axis} ({spec.actuator_kind} actuator, target {DRY_RUN_SPEED:g} m/s) moved it"
+                f" {travel:.3g} m (at least {DRY_RUN_MIN_TRAVEL:g} m needed); check the"
+                f" actuator's gear and force/ctrl range against the mass {spec.mass:.4g} kg")
+
+
+def check_fits(robot: RobotSpec, arena, min_separation: float) -> None:
+    """Raise RobotContractError if copies of ``robot`` cannot work in ``arena``.
+
+    Three conditions, each naming itself when broken: the footprint radius is below the
+    clearance between the start curve and the walls (else copies start inside a wall), below
+    half the start spacing ``min_separation`` [m] (else copies start overlapping), and below a
+    quarter of the workspace's narrowest width (else two copies cannot pass each other).
+
+    Args:
+        robot: a loaded robot.
+        arena: a :class:`scn_mujoco.arenas.Arena`.
+        min_separation: the least distance between two starts [m].
+    """
+    r = robot.footprint_radius
+    u = np.linspace(0.0, 1.0, 256, endpoint=False)
+    starts = arena.start_perimeter(u)
+    clearance = float(arena.wall_distance(starts)[0].min())
+    width = 2.0 * float(arena.wall_distance(np.zeros((1, 2)))[0].min())
+    head = f"robot {robot.name} ({robot.path}) does not fit the {arena.name}: footprint radius" \
+           f" {r:.3g} m"
+    if r >= clearance:
+        raise RobotContractError(f"{head}, but the starts lie {clearance:.3g} m from the walls")
+    if 2.0 * r >= min_separation:
+        raise RobotContractError(f"{head}, but the starts are {min_separation:.3g} m apart")
+    if 4.0 * r >= width:
+        raise RobotContractError(f"{head}, but the {arena.name} is {width:.3g} m wide: two robots"
+                                 " cannot pass each other")

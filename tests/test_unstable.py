@@ -52,7 +52,7 @@ def test_cli_run_unstable_robot_one_line_exit_2(tmp_path: Path, unstable_robot: 
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert "unstable state at control step" in lines[0]
+    assert "unstable" in lines[0]  # refused by the robot's dry run at load (robots.py)
     assert "mjWARN_BAD" in lines[0]
     assert not out.exists()
 
@@ -61,4 +61,6 @@ def test_batch_loop_unstable_robot_raises(unstable_robot: Path) -> None:
     arena = make_arena("atrium")
     scenarios = [scenario_from_seed(arena, 2, 0)]
     with pytest.raises(SimulationError, match="mjWARN_BAD"):
-        run_social_force_batch(scenarios, load_robot(str(unstable_robot)), max_steps=20)
+        # dry_run=False: the batch loop's own detection (the dry run would refuse the robot)
+        run_social_force_batch(scenarios, load_robot(str(unstable_robot), dry_run=False),
+                               max_steps=20)

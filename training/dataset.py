@@ -226,6 +226,11 @@ class Dataset:
         for e0, e1, sel in _blocks(ids, READ_BLOCK):
             _, _, _, tokens, n_drop = self._window_block(e0, e1, sel, windows)
             t1 = tokens[:, 0].astype(np.int64)
+            if t1.size and (t1.min() <= -self.n_agents or t1.max() >= self.n_agents):
+                raise DatasetError(
+                    f"{self.path}: label_tokens hold values outside [-{self.n_agents - 1},"
+                    f" {self.n_agents - 1}] (a dataset of n = {self.n_agents}); the file is"
+                    " corrupt")
             tau1 += np.bincount(np.where(t1 > 0, 2 * t1 - 1, -2 * t1), minlength=tau1.size)
             examples += len(tokens)
             dropped += n_drop

@@ -15,6 +15,7 @@ import numpy as np
 
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.topology import token_names
+from scn_mujoco.validation import positive_int, seed
 
 from .dataset import Dataset, open_dataset
 from .generate import CHUNK_SIZE, DatasetSpec, generate_dataset
@@ -31,16 +32,20 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
                        "window, write PATH (via PATH.partial; --resume finishes an interrupted "
                        "run).")
     g.add_argument("--arena", required=True, choices=("atrium", "hallway"))
-    g.add_argument("--agents", required=True, type=int, help="agents per experiment (n >= 2)")
-    g.add_argument("--experiments", required=True, type=int, help="number of experiments N_exp")
-    g.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    g.add_argument("--agents", required=True, type=positive_int,
+                   help="agents per experiment (n >= 2)")
+    g.add_argument("--experiments", required=True, type=positive_int,
+                   help="number of experiments N_exp (the file is preallocated: it must fit the"
+                        " free disk)")
+    g.add_argument("--seed", type=seed, default=0, help="dataset seed in [0, 2**63) (default 0)")
     g.add_argument("--out", required=True, type=Path, help="output HDF5 file")
-    g.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    g.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes (default: cores)")
     g.add_argument("--resume", action="store_true", help="finish PATH.partial of an earlier run")
     g.add_argument("--robot", default="disc", help="robot name or MJCF path (default disc)")
-    g.add_argument("--chunk-size", type=int, default=CHUNK_SIZE,
+    g.add_argument("--chunk-size", type=positive_int, default=CHUNK_SIZE,
                    help=f"experiments per chunk, the unit of resuming (default {CHUNK_SIZE})")
-    g.add_argument("--max-chunks", type=int, default=None,
+    g.add_argument("--max-chunks", type=positive_int, default=None,
                    help="stop after this many chunks (continue later with --resume)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(g)

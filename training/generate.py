@@ -45,8 +45,16 @@ from scn_mujoco.batch import run_social_force_batch
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, T_F, T_H, T_P, TIME_LIMIT, K
 from scn_mujoco.controllers.social_force import SocialForceParams
 from scn_mujoco.errors import ConfigError, DatasetError
-from scn_mujoco.robots import RobotSpec, load_robot
-from scn_mujoco.scenarios import Variation, scenario_from_seed
+from scn_mujoco.locking import output_lock
+from scn_mujoco.robots import RobotSpec, check_fits, load_robot
+from scn_mujoco.scenarios import MIN_SEPARATION, Variation, scenario_from_seed
+from scn_mujoco.validation import (
+    check_count,
+    check_free_disk,
+    check_memory,
+    check_output_file,
+    check_seed,
+)
 
 from .dataset import (
     FORMAT,
@@ -86,7 +94,7 @@ class DatasetSpec:
     robot: str = "disc"
 
     def validate(self) -> None:
-        """Raise ConfigError on an unknown arena, n < 2, N_exp < 1 or a negative seed."""
+        """Raise ConfigError on an unknown arena, n < 2, N_exp < 1 or a seed outside [0, 2**63)."""
         if self.arena not in ARENAS:
             raise ConfigError(f"unknown arena {self.arena!r}; choose one of: {', '.join(ARENAS)}")
         if self.n_agents < 2:
@@ -94,8 +102,7 @@ class DatasetSpec:
         if self.n_experiments < 1:
             raise ConfigError(f"the number of experiments must be positive, got "
                               f"{self.n_experiments}")
-        if self.seed < 0:
-            raise ConfigError(f"the seed must be a non-negative integer, got {self.seed}")
+        check_seed(self.seed, "the dataset seed")
 
     @property
     def name(self) -> str:
@@ -148,6 +155,47 @@ class GenerationResult:
 def experiment_seed(seed: int, e: int) -> int:
     """Scenario seed of experiment e of a dataset seeded ``seed`` (63-bit, from SeedSequence)."""
     return int(np.random.SeedSequence([seed, e]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+#: Most worker processes one generation starts.
+MAX_WORKERS = 256
+#: Bytes one experiment occupies in a chunk's buffers, relative to its size in the file
+#: (simulated positions, their transposed copy, labels, the batch loop's own state).
+_CHUNK_MEMORY_FACTOR = 4
+
+
+def file_bytes(n_agents: int, n_experiments: int) -> int:
+    """Bytes of the preallocated datasets of a file of ``n_experiments`` of ``n_agents``."""
+    return sum(int(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize
+               for shape, dtype in layout(n_agents, n_experiments, len(SF_FIELDS), K).values())
+
+
+def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: int,
+                     max_chunks: int | None) -> None:
+    """Every check of a generation that needs no simulation; raises ConfigError naming the option.
+
+    Bounds from the machine: the preallocated file must fit the free disk (checked only when
+    the file is still to be created), the chunks in flight (``min(workers, chunks)`` of
+    ``min(chunk_size, N_exp)`` experiments) must fit the available memory.
+    """
+    spec.validate()
+    check_count(workers, "--workers", high=MAX_WORKERS)
+    check_count(chunk_size, "--chunk-size")
+    if max_chunks is not None:
+        check_count(max_chunks, "--max-chunks")
+    check_output_file(path, "--out")
+    arena = make_arena(spec.arena)
+    scenario_from_seed(arena, spec.n_agents, experiment_seed(spec.seed, 0))  # fits the arena?
+    check_fits(_robot(spec.robot), arena, MIN_SEPARATION)
+    c = min(chunk_size, spec.n_experiments)
+    in_flight = min(workers, -(-spec.n_experiments // c)) + 1  # + the main process's copy
+    check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c) * in_flight,
+                 f"{in_flight - 1} chunk(s) of {c} experiments in flight (--workers,"
+                 " --chunk-size)")
+    if not path.exists() and not partial_path(path).exists():
+        check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments),
+                        f"the dataset of {spec.n_experiments} experiments of {spec.n_agents}"
+                        " agents (preallocated)")
 
 
 def partial_path(path: Path) -> Path:
@@ -254,9 +302,19 @@ def _creation_attrs() -> dict[str, str]:
 def _create_partial(partial: Path, spec: DatasetSpec, arena: Arena, chunk_size: int) -> None:
     """Create the preallocated partial file (via a temporary name, renamed when complete)."""
     tmp = partial.with_name(partial.name + ".tmp")
-    n, n_exp = spec.n_agents, spec.n_experiments
-    c = min(chunk_size, n_exp)
+    c = min(chunk_size, spec.n_experiments)
     robot = _robot(spec.robot)
+    try:
+        _fill_partial(tmp, spec, arena, c, robot)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a full disk or an interrupt leaves no half-made file
+        raise
+    os.replace(tmp, partial)
+
+
+def _fill_partial(tmp: Path, spec: DatasetSpec, arena: Arena, c: int, robot: RobotSpec) -> None:
+    """Write the attributes and the preallocated datasets of a new partial file at ``tmp``."""
+    n, n_exp = spec.n_agents, spec.n_experiments
     with h5py.File(tmp, "w") as f:
         f.attrs.update(_identity_attrs(spec, arena))
         f.attrs.update(_creation_attrs())
@@ -274,7 +332,6 @@ def _create_partial(partial: Path, spec: DatasetSpec, arena: Arena, chunk_size: 
             f.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks, dcpl=dcpl)
         f["split"][...] = split_labels(spec.seed, n_exp)
         f["sf_params"].attrs["fields"] = json.dumps(SF_FIELDS)
-    os.replace(tmp, partial)
 
 
 def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -> None:
@@ -373,15 +430,29 @@ def generate_dataset(
         ``resume`` meets a file made otherwise or an unreadable one. ScenarioError,
         SimulationError: from the scenarios and the physics.
     """
-    spec.validate()
     path = Path(path)
     workers = (os.cpu_count() or 1) if workers is None else workers
-    if workers < 1 or chunk_size < 1 or (max_chunks is not None and max_chunks < 1):
-        raise ConfigError("workers, chunk size and max chunks must be positive")
+    check_generation(path, spec, workers, chunk_size, max_chunks)
     if backend is not None:
         backend.preflight()
+    with output_lock(path, "--out"):
+        return _generate_locked(path, spec, workers, resume, chunk_size, progress, max_chunks,
+                                on_chunk, backend)
+
+
+def _generate_locked(
+    path: Path,
+    spec: DatasetSpec,
+    workers: int,
+    resume: bool,
+    chunk_size: int,
+    progress: bool,
+    max_chunks: int | None,
+    on_chunk: Callable[[ChunkResult], None] | None,
+    backend: BackendSpec | None,
+) -> GenerationResult:
+    """:func:`generate_dataset` once the checks passed and the output's lock is held."""
     arena = make_arena(spec.arena)
-    scenario_from_seed(arena, spec.n_agents, experiment_seed(spec.seed, 0))  # fits the arena?
     partial = partial_path(path)
     t0 = time.perf_counter()
     if path.exists():

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.validation import check_output_file
 
 from .windows import LAST_RULES
 
@@ -176,6 +177,7 @@ def handle_train(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".safetensors":
         raise ConfigError(f"--out must name a .safetensors file, got {out}")
+    check_output_file(out, "--out")
     if out.exists() and not args.resume:
         raise ConfigError(f"{out} exists; pass --resume to continue it or choose another --out")
     if args.resume and not out.exists():
@@ -252,6 +254,9 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     _check_agents(args.agents)
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
+    for option, target in (("--json", args.json), ("--markdown", args.markdown)):
+        if target:
+            check_output_file(target, option)
     windows = WindowSpec(stride=args.stride, last=args.windows)
     with_action = not args.no_action
     path = args.checkpoint or default_checkpoint_path(args.agents, with_action=with_action)

@@ -10,6 +10,10 @@ import argparse
 
 from scn_mujoco.commands import bench_dataset, bench_labeller, bench_peers, bench_sim
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.validation import check_count, check_output_file, positive_int
+
+#: Most episodes one planner benchmark runs.
+MAX_EPISODES = 10_000
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -17,8 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     bsub = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
     bench_sim.add_parser(bsub)
     pl = bsub.add_parser("planner", help="SCN planner per-decision latency on one core")
-    pl.add_argument("--agents", type=int, default=None, help="3 or 4 (default: both)")
-    pl.add_argument("--episodes", type=int, default=20,
+    pl.add_argument("--agents", type=int, default=None, choices=(2, 3, 4),
+                    help="2, 3 or 4 (a shipped model each; default: 3 and 4)")
+    pl.add_argument("--episodes", type=positive_int, default=20,
                     help="seeded 1 SCN + (n-1) SF atrium scenarios per agent count (default 20)")
     pl.add_argument("--json", default=None)
     pl.set_defaults(func=_bench_planner)
@@ -56,4 +61,7 @@ def _bench_env(args: argparse.Namespace) -> int:
 def _bench_planner(args: argparse.Namespace) -> int:
     from scn_mujoco.controllers.scn_bench import bench_planner
 
+    check_count(args.episodes, "--episodes", high=MAX_EPISODES)
+    if args.json:
+        check_output_file(args.json, "--json")
     return bench_planner(args)

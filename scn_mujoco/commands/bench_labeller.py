@@ -24,6 +24,7 @@ from scn_mujoco.commands.bench_timing import (
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.topology import label_windows
 from scn_mujoco.topology._crossings import pair_indices
+from scn_mujoco.validation import check_count, check_memory, check_output_file, check_seed
 
 
 def dense_windows(rng: np.random.Generator, n_windows: int, steps: int, agents: int) -> np.ndarray:
@@ -79,6 +80,13 @@ def add_parser(bsub: argparse._SubParsersAction) -> None:
 def bench_labeller(args: argparse.Namespace) -> int:
     if args.windows < 1 or args.steps < 2 or not 2 <= args.agents <= 128 or args.K < 0:
         raise ConfigError("need --windows >= 1, --steps >= 2, 2 <= --agents <= 128, --K >= 0")
+    check_seed(args.seed)
+    check_count(args.repeats, "--repeats", high=100)
+    check_count(args.K, "--K", low=0, high=64)
+    check_memory(4 * 8 * args.windows * args.steps * args.agents * 2,
+                 f"--windows {args.windows} of --steps {args.steps} x --agents {args.agents}")
+    if args.json:
+        check_output_file(args.json, "--json")
     rng = np.random.default_rng(args.seed)
     shape = (args.windows, args.steps, args.agents)
     report: dict = {"windows": args.windows, "T": args.steps, "agents": args.agents, "K": args.K,

@@ -34,7 +34,12 @@ from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import Scenario, scenario_from_seed
 from scn_mujoco.sim import Simulator
 from scn_mujoco.trajectory import Trajectory
+from scn_mujoco.validation import check_count, check_output_file
 from scn_mujoco.world import World
+
+#: Most episodes and repeats one benchmark runs (its scenarios are built up front).
+MAX_EPISODES = 10_000
+MAX_REPEATS = 100
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,10 @@ def bench_sim(args: argparse.Namespace) -> int:
     if not 1 <= n <= 16 or args.episodes < 1:
         raise ConfigError(f"need 1 <= --agents <= 16 and --episodes >= 1, got {n},"
                           f" {args.episodes}")
+    check_count(args.episodes, "--episodes", high=MAX_EPISODES)
+    check_count(args.repeats, "--repeats", high=MAX_REPEATS)
+    if args.json:
+        check_output_file(args.json, "--json")
     arena = make_arena(args.arena)
     disc = load_robot("disc")
     scenarios = [scenario_from_seed(arena, n, s) for s in range(args.episodes)]

@@ -16,6 +16,17 @@ from pathlib import Path
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.constants import DT, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.locking import output_lock
+from scn_mujoco.validation import (
+    check_count,
+    check_output_dir,
+    check_steps,
+    positive_int,
+    seed,
+)
+
+#: Most simulation processes one study starts.
+MAX_WORKERS = 256
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,17 +35,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agents", default="3,4",
                    help="agent counts n of the full scenes, comma-separated, each >= 3"
                         " (default 3,4)")
-    p.add_argument("--scenarios", type=int, default=50,
+    p.add_argument("--scenarios", type=positive_int, default=50,
                    help="scenarios per agent count (default 50, as in the paper)")
     p.add_argument("--arena", default="atrium", help="atrium or hallway (default atrium)")
-    p.add_argument("--seed", type=int, default=0, help="study seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="study seed in [0, 2**63) (default 0)")
     p.add_argument("--out", required=True, help="output directory (resumed when it exists)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="simulation processes (default: the number of CPU cores)")
     p.add_argument("--checkpoint-dir", default=None,
                    help="folder with scn_n{n}_action and scn_n{n}_context checkpoints"
                         " (default: the shipped assets/models)")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=positive_int, default=None,
                    help=f"time limit in control steps of {DT} s"
                         f" (default {round(TIME_LIMIT / DT)} = {TIME_LIMIT:.0f} s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -65,10 +76,13 @@ def handle(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers <= 0:
         raise ConfigError(f"--workers must be positive, got {workers}")
+    check_count(workers, "--workers", high=MAX_WORKERS)
+    check_steps(cfg.max_steps, max(cfg.agents), processes=workers)
+    out = check_output_dir(args.out)
     backend = spec_from_args(args)
     backend.preflight()
-    out = Path(args.out)
-    report = run_study(cfg, out, workers=workers, progress=not args.quiet, backend=backend)
+    with output_lock(out):
+        report = run_study(cfg, out, workers=workers, progress=not args.quiet, backend=backend)
     run = report["run"]
     print(f"{run['simulated']} scenarios simulated, {run['done_before']} done before"
           f" ({run['wall_time_s']:.1f} s)")

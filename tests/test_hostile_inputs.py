@@ -1,0 +1,492 @@
+"""Hostile inputs through the real command line: one clear line, exit 2, nothing half-written.
+
+Every case runs ``python -m scn_mujoco.cli`` in a subprocess inside a scratch folder and checks
+the promise of the error boundary: exit code 2, exactly one non-empty stderr line, no
+"Traceback", and the scratch folder afterwards exactly as before (nothing new, nothing changed,
+no temporary or lock file). The cases are grouped by the classes of issue 13/15: unstable
+physics, unbounded work, training settings, output paths, seeds, robots that cannot work, and
+other crashes. Property tests (hypothesis) feed arbitrary argument strings to ``run`` and
+``dataset generate`` in-process: never a traceback, never an internal error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ENV = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYTHONWARNINGS="ignore")
+TEMP_MARKS = (".tmp", ".partial", ".lock")
+
+
+# --- helpers -------------------------------------------------------------------------------------
+
+def cli(args: list[str], cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
+    """Run ``scn-mujoco ARGS`` in ``cwd`` (a subprocess); returns the completed process."""
+    return subprocess.run([sys.executable, "-m", "scn_mujoco.cli", *args], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def tree(root: Path) -> dict[str, str]:
+    """Every file and folder under ``root``: relative path -> sha256 (files) or "dir"."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = str(p.relative_to(root))
+        out[rel] = "dir" if p.is_dir() else hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def stderr_lines(proc: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in proc.stderr.splitlines() if line.strip()]
+
+
+def assert_refused(proc: subprocess.CompletedProcess, before: dict[str, str], root: Path,
+                   match: str | None = None) -> str:
+    """Exit 2, one stderr line without a traceback, ``root`` unchanged; returns the line."""
+    lines = stderr_lines(proc)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert len(lines) == 1, proc.stderr
+    after = tree(root)
+    assert after == before, {"new": sorted(set(after) - set(before)),
+                             "changed": sorted(k for k in before if after.get(k) != before[k])}
+    leftovers = [k for k in after if any(m in Path(k).name for m in TEMP_MARKS)]
+    assert not leftovers
+    if match is not None:
+        assert match in lines[0], lines[0]
+    return lines[0]
+
+
+def in_process(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """``main(ARGS)`` in this interpreter, in ``cwd``: the CLI without the interpreter start-up.
+
+    The same boundary as a subprocess, minus what only a fresh process shows (output written
+    to the original stderr by C code or logging handlers); each class also has subprocess cases.
+    """
+    from scn_mujoco.cli import main
+
+    err, out = io.StringIO(), io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            try:
+                code = main(args)
+            except SystemExit as exc:  # argparse
+                code = exc.code if isinstance(exc.code, int) else 2
+    finally:
+        os.chdir(old)
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def refused(args: list[str], root: Path, match: str | None = None, timeout: float = 240,
+            isolated: bool = True) -> str:
+    """Run a hostile command (a subprocess, or in-process when not ``isolated``) and check it."""
+    before = tree(root)
+    proc = cli(args, root, timeout=timeout) if isolated else in_process(args, root)
+    return assert_refused(proc, before, root, match)
+
+
+def first_only(cases: list) -> list:
+    """``pytest.param(case, isolated)``: the first case in a subprocess, the others in-process."""
+    return [pytest.param(*(c if isinstance(c, tuple) else (c,)), i == 0) for i, c in
+            enumerate(cases)]
+
+
+# --- robots written for the cases (contract-valid MJCF that cannot work) -------------------------
+
+_ROBOT = """<mujoco model="{name}"><worldbody><body name="base" pos="0 0 0.15">
+<joint name="jx" type="slide" axis="1 0 0" {jx}/><joint name="jy" type="slide" axis="0 1 0"/>
+<joint name="jz" type="hinge" axis="0 0 1"/>
+<geom name="foot" type="cylinder" size="{radius} 0.1" mass="{mass}"/></body></worldbody>
+<actuator>{actuators}</actuator></mujoco>
+"""
+_MOTORS = ('<motor joint="jx" gear="{g}" ctrlrange="-2000 2000"/>'
+           '<motor joint="jy" gear="{g}" ctrlrange="-2000 2000"/>')
+_VELOCITY = '<velocity joint="jx" kv="{kv}"/><velocity joint="jy" kv="{kv}"/>'
+ROBOTS = {
+    # class 1: unstable physics (each was a traceback from the warning reader, or NaN)
+    "kv_huge": dict(jx="", radius=0.2, mass=10, actuators=_VELOCITY.format(kv="1e12")),
+    "negative_damping": dict(jx='damping="-1e4"', radius=0.2, mass=10,
+                             actuators=_MOTORS.format(g=1)),
+    "infinite_mass": dict(jx="", radius=0.2, mass="inf", actuators=_MOTORS.format(g=1)),
+    "nan_gear": dict(jx="", radius=0.2, mass=10, actuators=_MOTORS.format(g="nan")),
+    "nan_kv": dict(jx="", radius=0.2, mass=10, actuators=_VELOCITY.format(kv="nan")),
+    # class 8: robots that cannot work
+    "zero_gear": dict(jx="", radius=0.2, mass=10, actuators=_MOTORS.format(g=0)),
+    "huge_mass": dict(jx="", radius=0.2, mass=1e7, actuators=_MOTORS.format(g=1)),
+    "radius_3m": dict(jx="", radius=3.0, mass=10, actuators=_MOTORS.format(g=1)),
+    "radius_0.6m": dict(jx="", radius=0.6, mass=10, actuators=_MOTORS.format(g=1)),
+}
+UNSTABLE = ("kv_huge", "negative_damping", "infinite_mass", "nan_gear", "nan_kv")
+CANNOT_MOVE = ("zero_gear", "huge_mass")
+TOO_BIG = ("radius_3m", "radius_0.6m")
+
+
+@pytest.fixture(scope="module")
+def robot_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("robots")
+    for name, fields in ROBOTS.items():
+        (d / f"{name}.xml").write_text(_ROBOT.format(name=name, **fields))
+    return d
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A complete 4-experiment hallway dataset of 3 agents (made by the CLI)."""
+    d = tmp_path_factory.mktemp("data")
+    proc = cli(["dataset", "generate", "--arena", "hallway", "--agents", "3", "--experiments",
+                "4", "--out", "x.h5", "--workers", "1", "--no-progress"], d)
+    assert proc.returncode == 0, proc.stderr
+    return d / "x.h5"
+
+
+# Cases of `run` and `demo` wait for their output checks (after the run-assembly refactor).
+WIRING = pytest.mark.skip(reason="run/demo validation lands with the run assembly refactor")
+
+RUN = ["run", "--max-steps", "3"]
+GEN = ["dataset", "generate", "--arena", "hallway", "--agents", "3", "--workers", "1",
+       "--no-progress"]
+
+
+# --- class 1 and 8: robots ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", UNSTABLE + CANNOT_MOVE)
+def test_robot_that_cannot_work_is_refused_by_run(name: str, robot_dir: Path,
+                                                  tmp_path: Path) -> None:
+    line = refused([*RUN, "--robot", str(robot_dir / f"{name}.xml"), "--out", "o"], tmp_path,
+                   match="fails the dry run")
+    assert f"{name}.xml" in line
+    assert ("cannot move" in line) == (name in CANNOT_MOVE)
+
+
+@pytest.mark.parametrize("name", ["kv_huge", "zero_gear"])
+def test_robot_that_cannot_work_is_refused_by_dataset_generate(name: str, robot_dir: Path,
+                                                               tmp_path: Path) -> None:
+    refused([*GEN, "--experiments", "2", "--robot", str(robot_dir / f"{name}.xml"),
+             "--out", "d.h5"], tmp_path, match="fails the dry run")
+
+
+@WIRING
+@pytest.mark.parametrize("name", TOO_BIG)
+@pytest.mark.parametrize("arena", ["hallway", "atrium"])
+def test_robot_too_big_for_the_arena(name: str, arena: str, robot_dir: Path,
+                                     tmp_path: Path) -> None:
+    isolated = (name, arena) == ("radius_3m", "hallway")
+    robot = str(robot_dir / f"{name}.xml")
+    refused([*RUN, "--arena", arena, "--robot", robot, "--out", "o"], tmp_path,
+            match=f"does not fit the {arena}", isolated=isolated)
+    refused(["dataset", "generate", "--arena", arena, "--agents", "3", "--workers", "1",
+             "--no-progress", "--experiments", "2", "--robot", robot, "--out", "d.h5"],
+            tmp_path, match=f"does not fit the {arena}", isolated=False)
+
+
+def test_mujoco_compile_refusal_is_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.xml"
+    # contract-valid structure, but MuJoCo refuses the negative mass (a multi-line XML error)
+    bad.write_text(_ROBOT.format(name="bad", jx="", radius=0.2, mass=-5,
+                                 actuators=_MOTORS.format(g=1)))
+    refused([*RUN, "--robot", str(bad), "--out", "o"], tmp_path, match="bad.xml")
+
+
+# --- class 3: unbounded work is refused before it starts ----------------------------------------
+
+@pytest.mark.parametrize("args, match, isolated", first_only([
+    ([*GEN, "--experiments", "1000000000", "--out", "d.h5"], "free"),
+    ([*GEN, "--experiments", "4", "--workers", "100000", "--out", "d.h5"], "--workers"),
+    ([*GEN, "--experiments", "100000", "--chunk-size", "100000000", "--workers", "64",
+      "--out", "d.h5"], "memory"),
+    (["run", "--agents", "1000000000", "--out", "o"], "agents"),
+    (["run", "--max-steps", "1000000000", "--out", "o"], "--max-steps"),
+    (["run", "--max-steps", "3", "--fps", "100000", "--video", "v.mp4", "--out", "o"], "--fps"),
+    (["run", "--max-steps", "3", "--size", "100000x100000", "--video", "v.mp4", "--out", "o"],
+     "--size"),
+    (["bench", "sim", "--episodes", "1000000000"], "--episodes"),
+    (["evaluate", "--scenarios", "1000000", "--out", "o"], "--scenarios"),
+    (["evaluate", "--max-steps", "1000000000", "--out", "o"], "--max-steps"),
+]), ids=["dataset-experiments", "dataset-workers", "dataset-chunk-memory", "run-agents",
+        "run-max-steps", "run-fps", "run-size", "bench-episodes", "evaluate-scenarios",
+        "evaluate-max-steps"])
+def test_unbounded_work_is_refused_quickly(args: list[str], match: str, isolated: bool,
+                                           tmp_path: Path) -> None:
+    if args[0] == "run":
+        pytest.skip(WIRING.kwargs["reason"])
+    refused(args, tmp_path, match=match, timeout=60, isolated=isolated)
+
+
+# --- class 4: training settings (validated before any training) ----------------------------------
+
+@pytest.mark.parametrize("option, value, isolated", first_only([
+    ("--lr", "inf"), ("--lr", "nan"), ("--lr", "-1"), ("--max-steps", "-1"), ("--epochs", "0"),
+    ("--batch-size", "0"), ("--max-examples", "0"), ("--seed", "-1"),
+]))
+def test_training_settings_are_validated(option: str, value: str, isolated: bool,
+                                         small_dataset: Path, tmp_path: Path) -> None:
+    refused(["train", "--agents", "3", "--dataset", str(small_dataset), "--out", "m.safetensors",
+             option, value], tmp_path, match=option, isolated=isolated)
+
+
+# --- class 6: output paths -----------------------------------------------------------------------
+
+@WIRING
+def test_run_out_is_an_existing_file(tmp_path: Path) -> None:
+    (tmp_path / "o").write_text("not a folder")
+    refused([*RUN, "--out", "o"], tmp_path, match="--out")
+
+
+@pytest.mark.parametrize("command, isolated", first_only([
+    [*RUN, "--out", "/proc/scn-out"],
+    ["demo", "--out", "/proc/scn-out"],
+    [*GEN, "--experiments", "2", "--out", "/proc/scn.h5"],
+    ["evaluate", "--out", "/proc/scn-out"],
+    ["bench", "sim", "--episodes", "1", "--json", "/proc/scn.json"],
+    ["train", "--agents", "3", "--dataset", "d.h5", "--out", "/proc/m.safetensors"],
+    ["model", "evaluate", "--agents", "3", "--dataset", "d.h5", "--json", "/proc/x.json"],
+    ["model", "evaluate", "--agents", "3", "--dataset", "d.h5", "--markdown", "/sys/x.md"],
+]), ids=["run", "demo", "dataset", "evaluate", "bench", "train", "model-json", "model-md"])
+def test_outputs_under_proc_are_refused(command: list[str], isolated: bool,
+                                        tmp_path: Path) -> None:
+    if command[0] in ("run", "demo"):
+        pytest.skip(WIRING.kwargs["reason"])
+    refused(command, tmp_path, match="/proc" if "/proc" in " ".join(command) else "/sys",
+            isolated=isolated)
+
+
+def test_unwritable_output_folder(tmp_path: Path) -> None:
+    if os.geteuid() == 0:
+        pytest.skip("root writes through permission bits (the read-only mount is in"
+                    " test_full_disk.py)")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        refused([*RUN, "--out", "ro/o"], tmp_path, match="permission")
+    finally:
+        ro.chmod(0o755)
+
+
+@WIRING
+@pytest.mark.parametrize("option", ["--video", "--rerun"])
+def test_bad_video_or_rerun_path_fails_before_out_is_created(option: str, tmp_path: Path) -> None:
+    (tmp_path / "afile").write_text("x")
+    refused([*RUN, option, "afile/x.out", "--out", "o"], tmp_path, match=option)
+    refused([*RUN, option, "/proc/x.out", "--out", "o"], tmp_path, match=option)
+
+
+@WIRING
+def test_second_run_into_a_run_folder_needs_overwrite(tmp_path: Path) -> None:
+    first = cli([*RUN, "--out", "o"], tmp_path)
+    assert first.returncode == 0, first.stderr
+    refused([*RUN, "--seed", "1", "--out", "o"], tmp_path, match="--overwrite")
+    again = cli([*RUN, "--seed", "1", "--out", "o", "--overwrite"], tmp_path)
+    assert again.returncode == 0, again.stderr
+    with np.load(tmp_path / "o" / "trajectory.npz") as z:
+        assert int(z["seed"]) == 1
+
+
+@WIRING
+def test_concurrent_runs_into_one_out_are_refused_by_a_lock(tmp_path: Path) -> None:
+    from scn_mujoco.locking import output_lock
+
+    with output_lock(tmp_path / "o"):
+        before = {k: v for k, v in tree(tmp_path).items() if not k.endswith(".lock")}
+        proc = cli([*RUN, "--out", "o"], tmp_path)
+        lines = stderr_lines(proc)
+        assert proc.returncode == 2 and len(lines) == 1 and "another" in lines[0], proc.stderr
+        assert {k: v for k, v in tree(tmp_path).items() if not k.endswith(".lock")} == before
+    assert not (tmp_path / "o.lock").exists()
+
+
+def test_outputs_follow_the_umask(tmp_path: Path) -> None:
+    proc = cli([*RUN, "--out", "o"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    old = os.umask(0)
+    os.umask(old)
+    for p in (tmp_path / "o").iterdir():
+        assert p.stat().st_mode & 0o777 == 0o666 & ~old, p
+
+
+# --- class 7: seeds ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value", ["-1", str(2**63), str(2**64), "1.5", "x"])
+@pytest.mark.parametrize("command", [
+    [*RUN, "--out", "o"], ["demo", "--out", "o"], [*GEN, "--experiments", "2", "--out", "d.h5"],
+    ["evaluate", "--out", "o"], ["train", "--agents", "3", "--dataset", "DATA",
+                                 "--out", "m.safetensors"],
+], ids=["run", "demo", "dataset", "evaluate", "train"])
+def test_seeds_outside_the_63_bit_range(command: list[str], value: str, small_dataset: Path,
+                                        tmp_path: Path) -> None:
+    if value in ("1.5", "x") and command[0] != "run":
+        pytest.skip("non-integer seeds: one command suffices (argparse types are shared)")
+    if command[0] in ("run", "demo"):
+        pytest.skip(WIRING.kwargs["reason"])
+    command = [str(small_dataset) if a == "DATA" else a for a in command]
+    refused([*command, "--seed", value], tmp_path, match="--seed",
+            isolated=(command[0], value) in (("run", "-1"), ("dataset", str(2**64))))
+
+
+def test_largest_seed_runs(tmp_path: Path) -> None:
+    proc = cli([*RUN, "--seed", str(2**63 - 1), "--out", "o"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "o" / "trajectory.npz").is_file()
+
+
+# --- class 9: other crashes ----------------------------------------------------------------------
+
+@WIRING
+def test_run_with_one_agent_prints_its_summary(tmp_path: Path) -> None:
+    proc = cli(["run", "--agents", "1", "--max-steps", "5", "--out", "o"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "1 agents" in proc.stdout or "1 agent" in proc.stdout
+    assert (tmp_path / "o" / "metrics.json").is_file()
+
+
+@pytest.mark.parametrize("bench", ["sim", "planner"])
+def test_bench_with_zero_episodes(bench: str, tmp_path: Path) -> None:
+    refused(["bench", bench, "--episodes", "0"], tmp_path, match="--episodes")
+
+
+def test_dataset_info_on_out_of_range_tokens(small_dataset: Path, tmp_path: Path) -> None:
+    import h5py
+
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(small_dataset.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        status = f["label_status"][()]
+        tokens = f["label_tokens"][()]
+        tokens[status == 1, 0] = 7  # n = 3 has tokens -2..2
+        f["label_tokens"][...] = tokens
+    refused(["dataset", "info", "bad.h5"], tmp_path, match="bad.h5")
+
+
+def test_dataset_info_on_a_missing_or_foreign_file(tmp_path: Path) -> None:
+    (tmp_path / "junk.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
+    refused(["dataset", "info", "junk.h5"], tmp_path, match="junk.h5")
+    refused(["dataset", "info", "missing.h5"], tmp_path, match="missing.h5")
+
+
+def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> None:
+    """label_status all 1, including windows past each experiment's end (was examples.py:135).
+
+    The windows past an experiment's end are not examples under any window rule, so training
+    may go on with the real ones; what it may not do is crash.
+    """
+    import h5py
+
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(small_dataset.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        f["label_status"][...] = 1
+    proc = cli(["train", "--agents", "3", "--dataset", "bad.h5", "--out", "m.safetensors",
+                "--epochs", "1", "--batch-size", "64"], tmp_path)
+    assert "Traceback" not in proc.stderr and proc.returncode in (0, 2), proc.stderr
+    if proc.returncode == 2:
+        assert stderr_lines(proc)[-1].startswith("scn-mujoco: error:")
+
+
+def test_two_simultaneous_resumes_of_one_dataset(tmp_path: Path) -> None:
+    args = [*GEN, "--experiments", "6", "--chunk-size", "2", "--out", "d.h5", "--resume"]
+    procs: list[subprocess.CompletedProcess] = []
+    threads = [threading.Thread(target=lambda: procs.append(cli(args, tmp_path)))
+               for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    codes = sorted(p.returncode for p in procs)
+    assert "Traceback" not in "".join(p.stderr for p in procs)
+    assert codes in ([0, 0], [0, 2]), [p.stderr for p in procs]
+    for p in procs:
+        if p.returncode == 2:
+            assert len(stderr_lines(p)) == 1 and "another" in p.stderr
+    assert sorted(os.listdir(tmp_path)) == ["d.h5"]
+    done = cli(["dataset", "info", "d.h5"], tmp_path)
+    assert done.returncode == 0 and "| all | 6 |" in done.stdout, done.stdout + done.stderr
+
+
+# --- the boundary itself -------------------------------------------------------------------------
+
+def test_internal_errors_are_one_line_with_a_debug_hint() -> None:
+    from scn_mujoco.cli import describe_error
+
+    try:
+        {}["missing"]
+    except KeyError as exc:
+        line, code = describe_error(exc)
+    assert code == 1 and "\n" not in line and "--debug" in line and "KeyError" in line
+    line, code = describe_error(PermissionError(13, "Permission denied", "/x/y"))
+    assert (line, code) == ("scn-mujoco: error: /x/y: Permission denied", 2)
+
+
+def test_debug_prints_the_traceback(tmp_path: Path) -> None:
+    proc = cli(["--debug", "dataset", "info", "missing.h5"], tmp_path)
+    assert proc.returncode == 2 and "Traceback" in proc.stderr
+    assert stderr_lines(proc)[-1].startswith("scn-mujoco: error:")
+
+
+# --- property tests: arbitrary argument strings --------------------------------------------------
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_VALUES = st.one_of(
+    st.text(max_size=12),
+    # small or astronomically large integers: nothing in between, which could be a real job
+    st.integers(min_value=-5, max_value=5).map(str),
+    st.integers(min_value=2**40, max_value=2**70).map(lambda v: str(v) if v % 2 else str(-v)),
+    st.sampled_from(["0", "-1", "1e309", "nan", "inf", "-inf", "2", "3", "", " ", "--",
+                     "/proc/x", "/sys", "/dev/null", ".", "..", "x" * 300, "1,2", "0x10",
+                     "hallway", "atrium", "sf", "scn", "straight", "disc", "square"]),
+)
+
+
+def _argv(options: list[str], fixed: list[str]) -> st.SearchStrategy[list[str]]:
+    pair = st.tuples(st.sampled_from(options), _VALUES).map(list)
+    return st.lists(pair, max_size=4).map(lambda ps: fixed + [a for p in ps for a in p])
+
+
+def _main_in_process(argv: list[str], cwd: Path) -> tuple[int, str]:
+    proc = in_process(argv, cwd)
+    return proc.returncode, proc.stderr
+
+
+_RUN_OPTIONS = ["--arena", "--agents", "--policy", "--seed", "--robot", "--crowd-robot",
+                "--max-steps", "--checkpoint", "--camera", "--fps", "--size", "--video",
+                "--rerun", "--out"]
+_GEN_OPTIONS = ["--arena", "--agents", "--experiments", "--seed", "--out", "--workers",
+                "--robot", "--chunk-size", "--max-chunks"]
+
+
+@WIRING
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(argv=_argv(_RUN_OPTIONS, ["run", "--max-steps", "2", "--out", "o"]))
+def test_run_never_tracebacks(argv: list[str], tmp_path_factory: pytest.TempPathFactory) -> None:
+    if "--video" in argv:  # rendering a real video would make the property slow, not stronger
+        argv = argv + ["--size", "0x0"]
+    code, err = _main_in_process(argv, tmp_path_factory.mktemp("prop"))
+    assert "Traceback" not in err
+    assert code in (0, 2), err
+    if code == 2:
+        assert len([x for x in err.splitlines() if x.strip()]) == 1, err
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(argv=_argv(_GEN_OPTIONS, ["dataset", "generate", "--arena", "hallway", "--agents", "2",
+                                 "--experiments", "1", "--workers", "1", "--no-progress",
+                                 "--out", "d.h5"]))
+def test_dataset_generate_never_tracebacks(argv: list[str],
+                                           tmp_path_factory: pytest.TempPathFactory) -> None:
+    code, err = _main_in_process(argv, tmp_path_factory.mktemp("prop"))
+    assert "Traceback" not in err
+    assert code in (0, 2), err
+    if code == 2:
+        assert len([x for x in err.splitlines() if x.strip()]) == 1, err
