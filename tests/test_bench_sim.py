@@ -78,3 +78,13 @@ def test_bench_peers_report(tmp_path: Path) -> None:
                                           "jupedsim_collision_free_speed"}
     assert all(r["median"] > 0 for r in rep["ours_over_peer"].values())
     assert not (Path.cwd() / "file.log").exists()
+
+
+def test_bench_dataset_report(tmp_path: Path) -> None:
+    out = tmp_path / "bench_dataset.json"
+    assert main(["bench", "dataset", "--agents", "2", "--experiments", "6", "--workers", "2",
+                 "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    r = rep["generation"]["ratio"]
+    assert 0 < r["min"] <= r["median"] <= r["max"] and len(rep["generation"]["ratios"]) == 3
+    assert 50 < rep["worker_peak_rss_mb"] < 2000 and rep["control_steps"] > 6

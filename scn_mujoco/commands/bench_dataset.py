@@ -8,7 +8,9 @@ control step and nothing else), timed from the parent. The subject is a whole
 :func:`~scn_mujoco.training.generate.generate_dataset` of the same experiments with
 ``--workers`` workers (start-up, simulation, labelling, HDF5 writing), into a temporary file.
 Limit and subject alternate over the repeats; each ratio is experiments/s over the limit's.
-The workers' peak memory is the largest resident set of any finished generation worker.
+A worker's peak memory is measured in a fresh process (started like a generation worker) that
+runs the chunks one worker runs (``run_chunk``, chunk after chunk) and reports its own peak
+resident set.
 """
 
 from __future__ import annotations
@@ -53,6 +55,30 @@ def _replay_worker(conn: Connection, spec: object, start: int, stop: int) -> Non
         for sc, r in zip(scs, recs, strict=True):
             runner.replay(sc, r)
         conn.send("done")
+
+
+def _peak_worker(conn: Connection, spec: object, chunks: list[tuple[int, int]]) -> None:
+    """Run ``chunks`` as a generation worker does; send this process's peak RSS [MB]."""
+    from scn_mujoco.training.generate import run_chunk
+
+    for a, b in chunks:
+        run_chunk(spec, a, b)
+    conn.send(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
+def worker_peak_mb(spec: object, workers: int) -> float:
+    """Peak RSS [MB] of a process running one worker's share of the dataset's chunks."""
+    from scn_mujoco.training.generate import CHUNK_SIZE, chunk_ranges
+
+    chunks = list(chunk_ranges(spec.n_experiments, CHUNK_SIZE))[::workers]
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_peak_worker, args=(child, spec, chunks), daemon=True)
+    proc.start()
+    try:
+        return float(parent.recv())
+    finally:
+        proc.join(timeout=30)
 
 
 def add_parser(bsub: argparse._SubParsersAction) -> None:
@@ -112,8 +138,6 @@ def bench_dataset(args: argparse.Namespace) -> int:
             return r.experiments_per_s
 
         rates = interleaved({"physics_replay": limit, "generation": subject}, args.repeats)
-        # Children reaped so far: the generation workers only (the replay workers still run).
-        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     finally:
         for c in conns:
             try:
@@ -122,6 +146,7 @@ def bench_dataset(args: argparse.Namespace) -> int:
                 pass
         for proc in procs:
             proc.join(timeout=30)
+    peak_mb = worker_peak_mb(spec, args.workers)
     fig = ratio_figures(rates, "physics_replay")
     gen = fig["generation"]["rate"]["median"]
     out = {
