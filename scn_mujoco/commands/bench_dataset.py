@@ -63,7 +63,20 @@ def _peak_worker(conn: Connection, spec: object, chunks: list[tuple[int, int]]) 
 
     for a, b in chunks:
         run_chunk(spec, a, b)
-    conn.send(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    conn.send(_own_peak_mb())
+
+
+def _own_peak_mb() -> float:
+    """This process's peak resident set [MB]: VmHWM, which exec resets (Linux's ru_maxrss
+    keeps the forking parent's resident set across the exec of a spawned child)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def worker_peak_mb(spec: object, workers: int) -> float:
