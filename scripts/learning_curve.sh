@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Learning curves of the n = 4 action model (issue: data, model size or compute?), resumable.
-# Usage: bash scripts/learning_curve.sh OUT_DIR STEPS DATASET [DATASET ...]
-#   e.g. bash scripts/learning_curve.sh lc_C4 500 data/X_C4.h5 (one arena) or with data/X_R4.h5
-#   too; every point uses the same datasets. OUT_DIR gets one checkpoint per point,
-#   lc_n4_e{EXAMPLES}_h{HIDDEN}.safetensors, and its log.
+# Learning curves of the action model (issue: data, model size or compute?), resumable.
+# Usage: bash scripts/learning_curve.sh OUT_DIR STEPS N DATASET [DATASET ...]
+#   e.g. bash scripts/learning_curve.sh lc_C4 400 4 data/X_C4.h5 (one arena) or with
+#   data/X_R4.h5 too; every point uses the same datasets. OUT_DIR gets one checkpoint per point,
+#   lc_n{N}_e{EXAMPLES}_h{HIDDEN}.safetensors, and its log.
 # Every hidden-80 point gets the same optimizer-step budget STEPS at batch 1,000:
 # training subsets of 50k, 200k and 1M examples per dataset; hidden 160 on 200k gets the same
 # time inside training steps as the hidden-80 200k point took (--max-train-s, equal compute). The
@@ -12,7 +12,7 @@
 # (--save-every 120 s): run the same command again. Report: python scripts/learning_curve.py OUT_DIR
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=$1; STEPS=$2; shift 2
+OUT=$1; STEPS=$2; N=$3; shift 3
 ds=""; for f in "$@"; do ds="$ds --dataset $f"; done
 mkdir -p "$OUT"
 train_s() {  # time inside training steps recorded in a checkpoint's sidecar [s]
@@ -20,19 +20,19 @@ train_s() {  # time inside training steps recorded in a checkpoint's sidecar [s]
 }
 for point in 50000:80 200000:80 200000:160 1000000:80; do
   E=${point%%:*}; H=${point##*:}
-  ck=$OUT/lc_n4_e${E}_h${H}.safetensors
+  ck=$OUT/lc_n${N}_e${E}_h${H}.safetensors
   budget="--max-steps $STEPS"
   if [ "$H" != 80 ]; then
-    ref=$OUT/lc_n4_e${E}_h80.json
+    ref=$OUT/lc_n${N}_e${E}_h80.json
     budget="--max-train-s $(train_s "$ref")"
   fi
   if [ -f "$ck" ]; then
     .venv/bin/scn-mujoco train --out "$ck" --resume $budget --save-every 120 --no-test \
-      >> "$OUT/lc_n4_e${E}_h${H}.log" 2>&1
+      >> "$OUT/lc_n${N}_e${E}_h${H}.log" 2>&1
   else
-    .venv/bin/scn-mujoco train --agents 4 $ds --out "$ck" --max-examples "$E" --hidden "$H" \
+    .venv/bin/scn-mujoco train --agents $N $ds --out "$ck" --max-examples "$E" --hidden "$H" \
       --batch-size 1000 --epochs 1000 --seed 4 --val-fraction 0.05 --max-val-examples 20000 \
-      $budget --save-every 120 --no-test >> "$OUT/lc_n4_e${E}_h${H}.log" 2>&1
+      $budget --save-every 120 --no-test >> "$OUT/lc_n${N}_e${E}_h${H}.log" 2>&1
   fi
 done
 echo "learning curve points done"
