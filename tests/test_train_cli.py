@@ -61,7 +61,8 @@ def test_checkpoint_records_the_options_and_resume_equals_the_uninterrupted_run(
     capsys.readouterr()
     before = part.read_bytes()
     for bad in (["--batch-size", "32"], ["--seed", "5"], ["--stride", "1"], ["--no-action"],
-                ["--max-examples", "10"], ["--lr", "0.01"]):
+                ["--max-examples", "10"], ["--lr", "0.01"], ["--agents", "3"],
+                ["--dataset", str(tiny.with_name("other.h5"))], ["--val-fraction", "0.1"]):
         code = main(["train", "--out", str(part), "--resume", *bad])
         err = capsys.readouterr().err.strip()
         assert code == 2 and bad[0] in err and len(err.splitlines()) == 1, err
