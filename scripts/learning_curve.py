@@ -30,6 +30,8 @@ def points(folder: Path) -> list[dict]:
                     "hidden": tr["config"]["hidden"], "steps": tr["state"]["steps"],
                     "seen": tr["state"]["examples_seen"], "train_s": tr["state"]["train_s"],
                     "epochs": tr["state"]["epoch"], "val": val,
+                    "stopped": meta["metrics"].get("stopped") or "running",
+                    "history": tr["state"]["history"],
                     "datasets": [d["name"] for d in meta["datasets"]]})
     return out
 
@@ -42,17 +44,28 @@ def main() -> None:
     a = ap.parse_args()
     pts = points(a.folder)
     names = sorted({n for p in pts for n in p["val"]})
-    head = ("| training examples per dataset | hidden | steps | examples presented | "
+    head = ("| training examples per dataset | hidden | state | steps | examples presented | "
             "train time [s] | " + " | ".join(f"{n} val log-loss | {n} val tau1" for n in names)
             + " |")
-    lines = [head, "|" + "---:|" * (5 + 2 * len(names))]
+    lines = [head, "|" + "---:|" * (6 + 2 * len(names))]
     for p in pts:
-        cells = [f"{p['examples']:,}", str(p["hidden"]), str(p["steps"]), f"{p['seen']:,}",
-                 f"{p['train_s']:.0f}"]
+        cells = [f"{p['examples']:,}", str(p["hidden"]), p["stopped"], str(p["steps"]),
+                 f"{p['seen']:,}", f"{p['train_s']:.0f}"]
         for n in names:
             v = p["val"].get(n)
             cells += [f"{v['log_loss']:.3f}", f"{v['tau1']:.3f}"] if v else ["-", "-"]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Validation after every completed epoch:", "",
+              "| training examples per dataset | hidden | epoch | steps | train loss | "
+              + " | ".join(f"{n} val log-loss | {n} val tau1" for n in names) + " |",
+              "|" + "---:|" * (5 + 2 * len(names))]
+    for p in pts:
+        for h in p["history"]:
+            cells = [f"{p['examples']:,}", str(p["hidden"]), str(h["epoch"]), str(h["steps"]),
+                     f"{h['loss']:.3f}"]
+            for n in names:
+                cells += [f"{h[f'val_log_loss[{n}]']:.3f}", f"{h[f'val_tau1[{n}]']:.3f}"]
+            lines.append("| " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     print(text)
     if a.md:
