@@ -42,6 +42,7 @@ import numpy as np
 
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
+from scn_mujoco.io import current_umask
 from scn_mujoco.trajectory import Trajectory
 from scn_mujoco.world import World
 
@@ -442,6 +443,37 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
+def _free_space_hint(path: Path) -> str:
+    """ "; N free on FOLDER" when the folder of ``path`` is nearly full, else ""."""
+    from scn_mujoco.validation import free_disk_bytes, human_bytes
+
+    try:
+        free = free_disk_bytes(path.parent)
+    except OSError:
+        return ""
+    return f" (only {human_bytes(free)} free on {path.parent}: disk full?)" if free < 2**24 else ""
+
+
+def _verify_video(tmp: Path, path: Path, frames: int) -> None:
+    """Re-open the finished temporary mp4 and check its frame count before it is renamed.
+
+    A full disk can end an mp4 without its index ("moov atom not found"): ffmpeg's writer does
+    not always report it, so the file is read back. Raises RenderError naming ``path``.
+    """
+    import imageio_ffmpeg
+
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    try:
+        counted, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp))
+    except (RuntimeError, OSError, ValueError) as exc:
+        raise RenderError(f"cannot write video {path}: the written file does not play back"
+                          f" ({_first_line(exc)}){_free_space_hint(path)}") from None
+    if counted != frames:
+        raise RenderError(f"cannot write video {path}: {counted} of {frames} frames were"
+                          f" written{_free_space_hint(path)}")
+
+
 def write_video(
     traj: Trajectory,
     world: World,
@@ -497,7 +529,7 @@ def write_video(
                     overlay=overlay) as replay:
             writer = imageio_ffmpeg.write_frames(
                 str(tmp), size, fps=fps, codec="libx264", pix_fmt_out="yuv420p", quality=7,
-                macro_block_size=1, ffmpeg_log_level="error", output_params=["-f", "mp4"],
+                macro_block_size=1, ffmpeg_log_level="quiet", output_params=["-f", "mp4"],
             )
             writer.send(None)  # start ffmpeg
             try:
@@ -510,11 +542,15 @@ def write_video(
                     writer.send(np.ascontiguousarray(_even(frame)))
             finally:
                 writer.close()
+        _verify_video(tmp, path, len(times))
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except RenderError:
         raise
     except (OSError, RuntimeError, BrokenPipeError) as exc:
-        raise RenderError(f"cannot write video {path}: {_first_line(exc)}") from None
+        # ffmpeg is quiet (its own lines would break the one-line error): name the likely cause
+        raise RenderError(f"cannot write video {path}: {_first_line(exc)}"
+                          f"{_free_space_hint(path)}") from None
     finally:
         if tmp.exists():
             tmp.unlink()

@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from test_hostile_inputs import WIRING, cli, stderr_lines, tree
+from test_hostile_inputs import cli, stderr_lines, tree
 
 MIB = 1024 * 1024
 
@@ -82,7 +82,6 @@ def check_outcome(proc: subprocess.CompletedProcess, mnt: Path, before: dict[str
 LEVELS = [0, 16 * 1024, 96 * 1024, 3 * MIB]
 
 
-@WIRING
 @pytest.mark.parametrize("leave", LEVELS)
 def test_run_with_video_on_a_full_disk(leave: int, tmp_path: Path) -> None:
     with tmpfs(4 * MIB) as mnt:
@@ -98,7 +97,6 @@ def test_run_with_video_on_a_full_disk(leave: int, tmp_path: Path) -> None:
             assert outcome == "ok", proc.stderr
 
 
-@WIRING
 def test_demo_on_a_full_disk(tmp_path: Path) -> None:
     with tmpfs(4 * MIB) as mnt:
         fill(mnt, 64 * 1024)

@@ -149,9 +149,6 @@ def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d / "x.h5"
 
 
-# Cases of `run` and `demo` wait for their output checks (after the run-assembly refactor).
-WIRING = pytest.mark.skip(reason="run/demo validation lands with the run assembly refactor")
-
 RUN = ["run", "--max-steps", "3"]
 GEN = ["dataset", "generate", "--arena", "hallway", "--agents", "3", "--workers", "1",
        "--no-progress"]
@@ -175,7 +172,6 @@ def test_robot_that_cannot_work_is_refused_by_dataset_generate(name: str, robot_
              "--out", "d.h5"], tmp_path, match="fails the dry run")
 
 
-@WIRING
 @pytest.mark.parametrize("name", TOO_BIG)
 @pytest.mark.parametrize("arena", ["hallway", "atrium"])
 def test_robot_too_big_for_the_arena(name: str, arena: str, robot_dir: Path,
@@ -217,8 +213,6 @@ def test_mujoco_compile_refusal_is_one_line(tmp_path: Path) -> None:
         "evaluate-max-steps"])
 def test_unbounded_work_is_refused_quickly(args: list[str], match: str, isolated: bool,
                                            tmp_path: Path) -> None:
-    if args[0] == "run":
-        pytest.skip(WIRING.kwargs["reason"])
     refused(args, tmp_path, match=match, timeout=60, isolated=isolated)
 
 
@@ -236,7 +230,6 @@ def test_training_settings_are_validated(option: str, value: str, isolated: bool
 
 # --- class 6: output paths -----------------------------------------------------------------------
 
-@WIRING
 def test_run_out_is_an_existing_file(tmp_path: Path) -> None:
     (tmp_path / "o").write_text("not a folder")
     refused([*RUN, "--out", "o"], tmp_path, match="--out")
@@ -254,8 +247,6 @@ def test_run_out_is_an_existing_file(tmp_path: Path) -> None:
 ]), ids=["run", "demo", "dataset", "evaluate", "bench", "train", "model-json", "model-md"])
 def test_outputs_under_proc_are_refused(command: list[str], isolated: bool,
                                         tmp_path: Path) -> None:
-    if command[0] in ("run", "demo"):
-        pytest.skip(WIRING.kwargs["reason"])
     refused(command, tmp_path, match="/proc" if "/proc" in " ".join(command) else "/sys",
             isolated=isolated)
 
@@ -273,7 +264,6 @@ def test_unwritable_output_folder(tmp_path: Path) -> None:
         ro.chmod(0o755)
 
 
-@WIRING
 @pytest.mark.parametrize("option", ["--video", "--rerun"])
 def test_bad_video_or_rerun_path_fails_before_out_is_created(option: str, tmp_path: Path) -> None:
     (tmp_path / "afile").write_text("x")
@@ -281,7 +271,6 @@ def test_bad_video_or_rerun_path_fails_before_out_is_created(option: str, tmp_pa
     refused([*RUN, option, "/proc/x.out", "--out", "o"], tmp_path, match=option)
 
 
-@WIRING
 def test_second_run_into_a_run_folder_needs_overwrite(tmp_path: Path) -> None:
     first = cli([*RUN, "--out", "o"], tmp_path)
     assert first.returncode == 0, first.stderr
@@ -292,7 +281,6 @@ def test_second_run_into_a_run_folder_needs_overwrite(tmp_path: Path) -> None:
         assert int(z["seed"]) == 1
 
 
-@WIRING
 def test_concurrent_runs_into_one_out_are_refused_by_a_lock(tmp_path: Path) -> None:
     from scn_mujoco.locking import output_lock
 
@@ -305,13 +293,22 @@ def test_concurrent_runs_into_one_out_are_refused_by_a_lock(tmp_path: Path) -> N
     assert not (tmp_path / "o.lock").exists()
 
 
-def test_outputs_follow_the_umask(tmp_path: Path) -> None:
-    proc = cli([*RUN, "--out", "o"], tmp_path)
-    assert proc.returncode == 0, proc.stderr
+def _umask() -> int:
     old = os.umask(0)
     os.umask(old)
-    for p in (tmp_path / "o").iterdir():
-        assert p.stat().st_mode & 0o777 == 0o666 & ~old, p
+    return old
+
+
+def test_outputs_follow_the_umask(tmp_path: Path) -> None:
+    proc = cli([*RUN, "--rerun", "r.rrd", "--out", "o"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    mask = _umask()
+    for p in [*(tmp_path / "o").iterdir(), tmp_path / "r.rrd"]:
+        assert p.stat().st_mode & 0o777 == 0o666 & ~mask, p
+    from scn_mujoco.study.config import write_json_atomic
+
+    write_json_atomic(tmp_path / "report.json", {"a": 1})  # the study's config and report
+    assert (tmp_path / "report.json").stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 # --- class 7: seeds ------------------------------------------------------------------------------
@@ -326,8 +323,6 @@ def test_seeds_outside_the_63_bit_range(command: list[str], value: str, small_da
                                         tmp_path: Path) -> None:
     if value in ("1.5", "x") and command[0] != "run":
         pytest.skip("non-integer seeds: one command suffices (argparse types are shared)")
-    if command[0] in ("run", "demo"):
-        pytest.skip(WIRING.kwargs["reason"])
     command = [str(small_dataset) if a == "DATA" else a for a in command]
     refused([*command, "--seed", value], tmp_path, match="--seed",
             isolated=(command[0], value) in (("run", "-1"), ("dataset", str(2**64))))
@@ -341,7 +336,6 @@ def test_largest_seed_runs(tmp_path: Path) -> None:
 
 # --- class 9: other crashes ----------------------------------------------------------------------
 
-@WIRING
 def test_run_with_one_agent_prints_its_summary(tmp_path: Path) -> None:
     proc = cli(["run", "--agents", "1", "--max-steps", "5", "--out", "o"], tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -390,6 +384,10 @@ def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> No
     assert "Traceback" not in proc.stderr and proc.returncode in (0, 2), proc.stderr
     if proc.returncode == 2:
         assert stderr_lines(proc)[-1].startswith("scn-mujoco: error:")
+    else:  # checkpoints follow the umask too (mkstemp alone would make them 0600)
+        mask = _umask()
+        for p in tmp_path.glob("m*"):
+            assert p.stat().st_mode & 0o777 == 0o666 & ~mask, p
 
 
 def test_two_simultaneous_resumes_of_one_dataset(tmp_path: Path) -> None:
@@ -466,7 +464,6 @@ _GEN_OPTIONS = ["--arena", "--agents", "--experiments", "--seed", "--out", "--wo
                 "--robot", "--chunk-size", "--max-chunks"]
 
 
-@WIRING
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(argv=_argv(_RUN_OPTIONS, ["run", "--max-steps", "2", "--out", "o"]))
 def test_run_never_tracebacks(argv: list[str], tmp_path_factory: pytest.TempPathFactory) -> None:

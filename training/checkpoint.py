@@ -134,7 +134,10 @@ def build_meta(
 
 def _write_atomic(target: Path, write: Any) -> Path:
     """Call ``write(tmp_path)`` on a temporary file beside target; return the temp path."""
+    from scn_mujoco.io import current_umask
+
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs follow the umask
     os.close(fd)
     try:
         write(Path(tmp))

@@ -14,6 +14,8 @@ from pathlib import Path
 from scn_mujoco.commands.run import execute_episode, video_options
 from scn_mujoco.config import DEMO_POLICIES, RunConfig, demo_config, policies_from_text
 from scn_mujoco.episode import build_episode
+from scn_mujoco.outputs import RunOutputs
+from scn_mujoco.validation import positive_int, seed
 
 DEMO_POLICY = ",".join(DEMO_POLICIES)
 DEMO_OUT = "scn-demo"
@@ -28,10 +30,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     " write DIR/video.mp4, DIR/run.rrd, DIR/metrics.json, DIR/trajectory.npz.",
     )
     p.add_argument("--out", default=DEMO_OUT, help=f"output directory (default ./{DEMO_OUT})")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="scenario seed, an integer in [0, 2**63) (default 0)")
     p.add_argument("--size", default="640x480", help="video size WxH (default 640x480)")
-    p.add_argument("--fps", type=int, default=None,
-                   help="video frames per second (default 25; playback is real time)")
+    p.add_argument("--fps", type=positive_int, default=None,
+                   help="video frames per second (default 25, at most 120; playback is real"
+                        " time)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the demo already in --out (refused without it)")
     p.add_argument("--policy", default=DEMO_POLICY, help=argparse.SUPPRESS)
     p.set_defaults(func=handle)
 
@@ -43,10 +49,14 @@ def config(args: argparse.Namespace) -> RunConfig:
 
 def handle(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    episode = build_episode(config(args))
+    outputs = RunOutputs.of(out, out / "video.mp4", out / "run.rrd", overwrite=args.overwrite)
+    outputs.check()
     video = video_options(args.size, args.fps, "top")
-    _, metrics = execute_episode(episode, out, video=video, video_path=str(out / "video.mp4"),
-                                 rerun_path=str(out / "run.rrd"))
+    episode = build_episode(config(args))
+    with outputs.writing():
+        _, metrics = execute_episode(episode, out, video=video,
+                                     video_path=str(out / "video.mp4"),
+                                     rerun_path=str(out / "run.rrd"))
     video = metrics.get("video", {})
     print(f"demo written to {out}/:")
     print(f"  video.mp4       {video.get('frames', '?')} frames at {video.get('fps', '?')} fps"

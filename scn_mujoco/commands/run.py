@@ -7,29 +7,41 @@ import sys
 import time
 from pathlib import Path
 
-from scn_mujoco.arenas import ARENAS
+from scn_mujoco.arenas import ARENAS, make_arena
 from scn_mujoco.config import RunConfig, policies_from_text
 from scn_mujoco.episode import Episode, build_episode
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
+from scn_mujoco.outputs import RunOutputs
 from scn_mujoco.policies import policy_help
+from scn_mujoco.robots import check_fits
+from scn_mujoco.scenarios import MIN_SEPARATION, capacity
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
+from scn_mujoco.validation import (
+    check_count,
+    check_fps,
+    check_steps,
+    positive_int,
+    seed,
+)
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -> None:
     p.add_argument("--arena", default="atrium", help=f"one of {', '.join(ARENAS)}")
-    p.add_argument("--agents", type=int, default=4, help="number of agents (default 4)")
+    p.add_argument("--agents", type=positive_int, default=4, help="number of agents (default 4)")
     p.add_argument("--policy", default=policy_default,
                    help="one policy for all agents or one per agent, comma-separated:"
                         f" {policy_help()} (default {policy_default})")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="scenario seed, an integer in [0, 2**63) (default 0)")
     p.add_argument("--robot", default="disc",
                    help="robot of the planning agents (scn/straight), a shipped name (disc,"
                         " square) or an MJCF path; with only sf agents, the robot of all")
     p.add_argument("--crowd-robot", default=None, help="robot of the social-force agents")
-    p.add_argument("--max-steps", type=int, default=None,
-                   help="time limit in control steps of 0.2 s (default 300 = 60 s)")
+    p.add_argument("--max-steps", type=positive_int, default=None,
+                   help="time limit in control steps of 0.2 s (default 300 = 60 s, at most"
+                        " 100,000)")
     p.add_argument("--checkpoint", default=None,
                    help="SCN model checkpoint (default: the shipped one for --agents)")
     p.add_argument("--arrived", default="leave", choices=ARRIVAL_RULES,
@@ -37,9 +49,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -
                         " obstacles (colliding and repelling, braking to rest)")
     p.add_argument("--video", default=None, help="write an mp4 of the run to this path")
     p.add_argument("--camera", default="top", choices=("top", "perspective"))
-    p.add_argument("--fps", type=int, default=None,
-                   help="video frames per second (default 25; playback is real time, positions"
-                        " interpolated between the 0.2 s control steps)")
+    p.add_argument("--fps", type=positive_int, default=None,
+                   help="video frames per second (default 25, at most 120; playback is real"
+                        " time, positions interpolated between the 0.2 s control steps)")
     p.add_argument("--size", default="640x480", help="video size WxH (default 640x480)")
     p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) to this path")
 
@@ -48,6 +60,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run one headless scenario")
     add_scenario_arguments(p, policy_default="sf")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run already in --out (refused without it)")
     p.set_defaults(func=handle)
 
 
@@ -57,6 +71,10 @@ def run_config(args: argparse.Namespace) -> RunConfig:
         raise ConfigError(f"--agents must be positive, got {args.agents}")
     if args.max_steps is not None and args.max_steps <= 0:
         raise ConfigError(f"--max-steps must be positive, got {args.max_steps}")
+    arena = make_arena(args.arena)  # (an unknown arena is named before the agents are counted)
+    check_count(args.agents, "--agents", high=capacity(arena, MIN_SEPARATION),
+                why=f"the {arena.name}'s start curve holds that many {MIN_SEPARATION:g} m apart")
+    check_steps(args.max_steps, args.agents)
     return RunConfig(
         arena=args.arena,
         n_agents=args.agents,
@@ -72,8 +90,11 @@ def run_config(args: argparse.Namespace) -> RunConfig:
 
 def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
     """Validate everything and build the episode and video options (writes nothing)."""
-    episode = build_episode(run_config(args))
+    config = run_config(args)
     video = _video_options(args) if args.video else None
+    episode = build_episode(config)
+    for robot in {r.path: r for r in episode.world.robots}.values():
+        check_fits(robot, episode.world.arena, MIN_SEPARATION)
     return episode, video
 
 
@@ -87,6 +108,7 @@ def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
         raise ConfigError(f"--size out of range: {size}")
     if fps is not None and fps <= 0:
         raise ConfigError(f"--fps must be positive, got {fps}")
+    check_fps(fps)
     from scn_mujoco.render import check_gl
 
     check_gl()
@@ -98,10 +120,18 @@ def _video_options(args: argparse.Namespace) -> dict:
 
 
 def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tuple[Trajectory, dict]:
-    """``run``: build from the arguments, simulate, write every output under ``out``."""
+    """``run``: check the outputs, build from the arguments, simulate, write every output.
+
+    The outputs are checked before anything is built and written under the output lock; a
+    failure after the first file removes what this run wrote (:class:`RunOutputs`).
+    """
+    outputs = RunOutputs.of(out, args.video, args.rerun,
+                            overwrite=bool(getattr(args, "overwrite", False)))
+    outputs.check()
     episode, video = prepare(args)
-    return execute_episode(episode, out, video=video, video_path=args.video,
-                           rerun_path=args.rerun, quiet=quiet)
+    with outputs.writing():
+        return execute_episode(episode, out, video=video, video_path=args.video,
+                               rerun_path=args.rerun, quiet=quiet)
 
 
 def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
@@ -114,7 +144,6 @@ def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
     wall = time.perf_counter() - t0
     metrics = episode_metrics(traj)
     metrics["wall_time_s"] = wall
-    out.mkdir(parents=True, exist_ok=True)
     written = []
     if video is not None and video_path:
         from scn_mujoco.render import write_video
@@ -143,7 +172,8 @@ def _summary(traj: Trajectory, metrics: dict, wall: float, out: Path, extra: lis
         f" {arrived}/{traj.n_agents} arrived in {traj.n_steps} steps"
         f" ({traj.n_steps * traj.dt:.1f} s simulated, {wall:.2f} s wall);"
         f" robot-robot contacts {c['robot_robot_events']}, robot-wall {c['robot_wall_events']};"
-        f" min distance {metrics['min_pairwise_distance']:.2f} m"
+        + (f" min distance {metrics['min_pairwise_distance']:.2f} m"
+           if metrics.get("min_pairwise_distance") is not None else " one agent")
     )
     print("time to destination [s]: " + ", ".join("-" if t is None else f"{t:.1f}" for t in ttd))
     print(f"wrote {out / 'trajectory.npz'}, {out / 'metrics.json'}"

@@ -164,8 +164,11 @@ def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, An
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON (no NaN) to a temporary file beside ``path`` and rename it into place."""
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    from scn_mujoco.io import current_umask
+
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs follow the umask
         with os.fdopen(fd, "w") as f:
             f.write(text)
         os.replace(tmp, path)
