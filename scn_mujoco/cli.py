@@ -149,7 +149,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"scn-mujoco: error: {one_line(problem)}", file=sys.stderr)
         return 2
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -59,7 +59,7 @@ def positive_int(text: str) -> int:
     """argparse type: an integer >= 1 (at most 2**63 - 1)."""
     value = _int(text, "the value")
     if not 1 <= value < SEED_LIMIT:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be positive (an integer >= 1), got {text!r}")
     return value
 
 

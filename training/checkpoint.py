@@ -141,6 +141,7 @@ def _write_atomic(target: Path, write: Any) -> Path:
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~current_umask())  # the writer may have made a new 0600 file
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

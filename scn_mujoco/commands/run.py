@@ -10,7 +10,7 @@ from pathlib import Path
 from scn_mujoco.arenas import ARENAS, make_arena
 from scn_mujoco.config import RunConfig, policies_from_text
 from scn_mujoco.episode import Episode, build_episode
-from scn_mujoco.errors import ConfigError
+from scn_mujoco.errors import ConfigError, ScenarioError
 from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
 from scn_mujoco.outputs import RunOutputs
@@ -19,7 +19,6 @@ from scn_mujoco.robots import check_fits
 from scn_mujoco.scenarios import MIN_SEPARATION, capacity
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.validation import (
-    check_count,
     check_fps,
     check_steps,
     positive_int,
@@ -72,8 +71,10 @@ def run_config(args: argparse.Namespace) -> RunConfig:
     if args.max_steps is not None and args.max_steps <= 0:
         raise ConfigError(f"--max-steps must be positive, got {args.max_steps}")
     arena = make_arena(args.arena)  # (an unknown arena is named before the agents are counted)
-    check_count(args.agents, "--agents", high=capacity(arena, MIN_SEPARATION),
-                why=f"the {arena.name}'s start curve holds that many {MIN_SEPARATION:g} m apart")
+    room = capacity(arena, MIN_SEPARATION)
+    if args.agents > room:  # before anything is sized by the agent count
+        raise ScenarioError(f"{args.agents} agents do not fit in the {arena.name}: at"
+                            f" {MIN_SEPARATION:g} m apart its start curve holds {room} (--agents)")
     check_steps(args.max_steps, args.agents)
     return RunConfig(
         arena=args.arena,
