@@ -352,13 +352,16 @@ def estimate(suite: Suite, workers: int) -> dict[str, Any]:
 
         agents = parse_agents(str(getattr(args, "agents", "3,4")))
         scenarios = int(getattr(args, "scenarios", 50))
-        planners = len(str(getattr(args, "planner", "scn") or "scn").split(","))
-        lambdas = len(str(getattr(args, "lambda", None) or "0").split(","))
-        per_scenario = 2 + planners * lambdas  # nSF, (n-1)SF, one 1Pv(n-1)SF per planner/lambda
+        names = [p for p in str(getattr(args, "planner", "scn") or "scn").split(",") if p]
+        lambdas = len(str(getattr(args, "lambdas", None) or "0").split(","))
+        # one 1Pv(n-1)SF per planner, the SCN planner once per lambda
+        planners = len(names) - ("scn" in names) + ("scn" in names) * lambdas
+        rules = len(str(getattr(args, "arrived", "leave") or "leave").split(","))
+        per_scenario = 2 + planners  # nSF, (n-1)SF, the planners' runs
         for n in agents:
-            episodes += scenarios * per_scenario
-            agent_episodes += scenarios * (n + (n - 1) + planners * lambdas * n)
-        scenarios_reported += scenarios * len(agents)
+            episodes += rules * scenarios * per_scenario
+            agent_episodes += rules * scenarios * (n + (n - 1) + planners * n)
+        scenarios_reported += rules * scenarios * len(agents)
     experiments = sum(d.experiments for d in suite.datasets)
     agent_experiments = sum(d.experiments * d.agents for d in suite.datasets)
     core = (agent_episodes * SECONDS_PER_AGENT_EPISODE
@@ -372,17 +375,19 @@ def estimate(suite: Suite, workers: int) -> dict[str, Any]:
 
 
 def headline(report: Mapping[str, Any]) -> dict[str, Any]:
-    """The figures ``sweep.json`` keeps of a cell's report: per n and experiment the arrivals,
-    mean TTD [s] and mean entropy [nats]; per n the claims' verdicts."""
+    """The figures ``sweep.json`` keeps of a cell's report: per ``{arrival}/{n}`` and
+    experiment the arrivals, mean TTD [s] and success rate; per planner the claims' verdicts."""
     out: dict[str, Any] = {}
-    for n, block in (report.get("agents") or {}).items():
-        exps = {}
-        for name, e in (block.get("experiments") or {}).items():
-            exps[name] = {k: e[k] for k in ("arrived", "not_arrived", "ttd_mean", "ttd_median",
-                                             "entropy_mean", "success_rate") if k in e}
-        claims = {k: c.get("verdict") for k, c in (block.get("claims") or {}).items()
-                  if isinstance(c, Mapping)}
-        out[str(n)] = {"experiments": exps, "claims": claims}
+    for arrival, by_n in (report.get("cells") or {}).items():
+        for n, block in by_n.items():
+            exps = {}
+            for name, e in (block.get("experiments") or {}).items():
+                exps[name] = {k: e[k] for k in ("arrived", "not_arrived", "ttd_mean",
+                                                 "ttd_median") if k in e}
+            claims = {label: {k: c.get("verdict") for k, c in per.items()
+                              if isinstance(c, Mapping)}
+                      for label, per in (block.get("claims") or {}).items()}
+            out[f"{arrival}/{n}"] = {"experiments": exps, "claims": claims}
     return out
 
 

@@ -308,13 +308,13 @@ def test_four_scenario_evaluate_via_ray_equals_local(ray_instance, checkpoints: 
     local = _evaluate(tmp_path / "local", checkpoints, "--workers", "1")
     remote = _evaluate(tmp_path / "ray", checkpoints, "--workers", "2", "--backend", "ray")
     assert local == remote  # every number, test and claim of the report
-    assert local["agents"]["3"]["scenarios"] == 4
+    assert local["cells"]["leave"]["3"]["scenarios"] == 4
     for s in range(4):
-        name = Path("runs") / "n3" / f"scenario_{s:03d}.npz"
+        name = Path("runs") / "leave" / "n3" / f"scenario_{s:03d}.npz"
         with np.load(tmp_path / "local" / name) as a, np.load(tmp_path / "ray" / name) as b:
             assert sorted(a.files) == sorted(b.files)
             for k in a.files:
-                if k != "wall_time_s":  # the only field that is not a result
+                if not k.startswith("wall_time_s"):  # the only fields that are not results
                     np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}: {k}")
     assert not list((tmp_path / "ray").rglob("*.tmp.npz"))
 

@@ -1,4 +1,8 @@
-"""The evaluation study (``scn-mujoco evaluate``) end to end on tiny random checkpoints."""
+"""The evaluation study (``scn-mujoco evaluate``) end to end on tiny random checkpoints.
+
+The main fixture is a 3-scenario study (n = 3, SCN and the straight-line control); its report is
+checked against a recomputation with scipy from the saved trajectories.
+"""
 
 from __future__ import annotations
 
@@ -8,17 +12,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from scipy import stats as sps
 
 from scn_mujoco.cli import main
-from scn_mujoco.study import experiment_names, load_result, measured_agents, scenario_seed
-from scn_mujoco.study.entropy import contexts, entropy_samples, profile, window_steps
-from scn_mujoco.study.stats import per_step_tests, ttd_summary, ttd_tests
+from scn_mujoco.study import (
+    PlannerSpec,
+    experiment_names,
+    load_result,
+    measured_agents,
+    parse_planners,
+    scenario_seed,
+)
+from scn_mujoco.study.entropy import contexts, entropy_samples, profile
+from scn_mujoco.study.experiments import Condition, conditions
 from scn_mujoco.training.checkpoint import save_checkpoint
 from scn_mujoco.training.model import ModelConfig, TopologyPredictor
+from scn_mujoco.trajectory import Trajectory
 
 N = 3
-SCENARIOS = 2
+SCENARIOS = 3
 MAX_STEPS = 60
+PLANNERS = parse_planners("scn,straight")
 
 
 def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -31,22 +45,25 @@ def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, captured.out, captured.err
 
 
-@pytest.fixture(scope="module")
-def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("models")
+def _save_models(folder: Path, sizes: tuple[int, ...], action: bool = True) -> Path:
     torch.manual_seed(0)
-    for n in (N - 1, N):
-        for action in (True, False):
-            model = TopologyPredictor(ModelConfig(n=n, with_action=action, hidden=8))
-            kind = "action" if action else "context"
+    for n in sizes:
+        for with_action in ((True, False) if action else (False,)):
+            model = TopologyPredictor(ModelConfig(n=n, with_action=with_action, hidden=8))
+            kind = "action" if with_action else "context"
             save_checkpoint(folder / f"scn_n{n}_{kind}.safetensors", model)
     return folder
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _save_models(tmp_path_factory.mktemp("models"), (N - 1, N))
 
 
 def _args(out: Path, checkpoints: Path, *extra: str) -> list[str]:
     return ["evaluate", "--agents", str(N), "--scenarios", str(SCENARIOS), "--seed", "7",
             "--max-steps", str(MAX_STEPS), "--checkpoint-dir", str(checkpoints), "--workers", "1",
-            "--quiet", "--out", str(out), *extra]
+            "--planner", "scn,straight", "--quiet", "--out", str(out), *extra]
 
 
 @pytest.fixture(scope="module")
@@ -56,12 +73,48 @@ def study(tmp_path_factory: pytest.TempPathFactory, checkpoints: Path) -> Path:
     return out
 
 
+def _runs(study: Path) -> list[Path]:
+    return [study / "runs" / "leave" / f"n{N}" / f"scenario_{s:03d}.npz"
+            for s in range(SCENARIOS)]
+
+
+def _trajectories(path: Path) -> dict[str, Trajectory]:
+    """Every condition of a result file, read directly (not through load_result)."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    out = {}
+    for c in conditions(PLANNERS):
+        if c.simulated:
+            out[c.key] = Trajectory.from_arrays(arrays, f"{c.key}.")
+    for c in conditions(PLANNERS):
+        if not c.simulated:
+            out[c.key] = out[Condition("agent", c.planner).key].without(0)
+    return out
+
+
+def _p_or_none(fn, *args, **kwargs) -> float | None:
+    try:
+        p = float(fn(*args, **kwargs).pvalue)
+    except ValueError:
+        return None
+    return p if np.isfinite(p) else None
+
+
 def test_experiment_names_follow_the_paper() -> None:
     assert experiment_names(4) == {"full": "4SF", "scn": "1SCNv3SF", "reduced": "3SF",
                                    "playback": "1SCNv3SF-1SCN"}
     assert list(experiment_names(3).values()) == ["3SF", "1SCNv2SF", "2SF", "1SCNv2SF-1SCN"]
+    straight = Condition("agent", PlannerSpec("straight"))
+    assert straight.name(4) == "1STRAIGHTv3SF"
+    assert Condition("playback", PlannerSpec("straight")).name(4) == "1STRAIGHTv3SF-1STRAIGHT"
+    assert Condition("agent", PlannerSpec("scn", 0.2)).name(4) == "1SCN[lambda=0.2]v3SF"
+    assert Condition("agent", PlannerSpec("scn", 0.6)).name(4, "orca") == "1SCNv3ORCA"
+    assert PlannerSpec("examples.my_planner:make").label == "MY_PLANNER"
+    assert PlannerSpec("scn", 0.6, "action_lengths").label == "SCN[E/L]"
     assert measured_agents("full", 4).tolist() == [1, 2, 3]
     assert measured_agents("playback", 4).tolist() == [0, 1, 2]
+    sweep = parse_planners("scn,straight", (0.0, 0.6, 1.0))
+    assert [p.label for p in sweep] == ["SCN[lambda=0]", "SCN", "SCN[lambda=1]", "STRAIGHT"]
 
 
 def test_scenario_seeds_are_deterministic_and_distinct() -> None:
@@ -71,88 +124,161 @@ def test_scenario_seeds_are_deterministic_and_distinct() -> None:
 
 
 def test_outputs_exist(study: Path) -> None:
-    for name in ("config.json", "report.json", "report.md", "fig9_ttd.png",
-                 f"fig10_entropy_n{N}.png"):
+    for name in ("config.json", "report.json", "report.md", "samples.npz", "fig9_ttd_leave.png",
+                 f"fig10_entropy_n{N}_leave.png"):
         assert (study / name).is_file(), name
-    files = sorted(p.name for p in (study / "runs" / f"n{N}").iterdir())
+    files = sorted(p.name for p in (study / "runs" / "leave" / f"n{N}").iterdir())
     assert files == [f"scenario_{s:03d}.npz" for s in range(SCENARIOS)]
     md = (study / "report.md").read_text()
-    assert "SF agents reach their destinations faster in 1SCNv2SF than in 3SF and 2SF:" in md
-    assert "entropy falls lower in 1SCNv2SF and 1SCNv2SF-1SCN than in 2SF:" in md
-
-
-def test_report_matches_the_saved_trajectories(study: Path, checkpoints: Path) -> None:
+    assert "crowd agents reach their destinations faster in 1SCNv2SF than in 3SF and 2SF:" in md
+    assert "1STRAIGHTv2SF" in md and "sha256" in md and "mixed (paper's Fig. 10" in md
     report = json.loads((study / "report.json").read_text())
-    block = report["agents"][str(N)]
-    assert block["scenarios"] == SCENARIOS
-    results = [load_result(study / "runs" / f"n{N}" / f"scenario_{s:03d}.npz")
-               for s in range(SCENARIOS)]
-    for role, name in experiment_names(N).items():
-        e = block["experiments"][name]
-        agents = measured_agents(role, N)
-        arrival = np.concatenate([r[role].arrival_steps[agents] for r in results])
-        dt = results[0][role].dt
-        ttd = arrival[arrival >= 0] * dt
-        assert e["arrived"] == int((arrival >= 0).sum())
-        assert e["not_arrived"] == int((arrival < 0).sum())
-        assert e["arrived"] + e["not_arrived"] == SCENARIOS * (N - 1)
-        if ttd.size:
-            assert e["ttd_mean"] == pytest.approx(ttd.mean())
-            assert e["ttd_p25"] == pytest.approx(np.percentile(ttd, 25))
-            assert e["ttd_p75"] == pytest.approx(np.percentile(ttd, 75))
-        # Entropy windows: T from T_p - 1 = 3 while the agent has not arrived.
-        counts = np.zeros(MAX_STEPS + 1, dtype=int)
+    models = report["models"]
+    assert set(models) == {"scn_n3_action", "scn_n2_context", "scn_n3_context"}
+    assert all(len(m["sha256"]) == 64 for m in models.values())
+
+
+def test_report_matches_a_scipy_recomputation_from_the_trajectories(
+        study: Path, checkpoints: Path) -> None:
+    from scn_mujoco.training.checkpoint import load_checkpoint
+
+    report = json.loads((study / "report.json").read_text())
+    cell = report["cells"]["leave"][str(N)]
+    assert cell["scenarios"] == SCENARIOS
+    results = [_trajectories(p) for p in _runs(study)]
+    models = {m: load_checkpoint(checkpoints / f"scn_n{m}_context.safetensors")[0]
+              for m in (N - 1, N)}
+    ttd, ent = {}, {}
+    for c in conditions(PLANNERS):
+        agents = measured_agents(c.role, N)
+        m = c.scene_size(N)
+        rows_t, rows_e = [], []
         for r in results:
-            for i in agents:
-                counts[window_steps(r[role], int(i))] += 1
-        assert e["entropy_count"] == counts[: len(e["entropy_count"])].tolist()
-        assert counts[len(e["entropy_count"]):].sum() == 0
-        assert e["entropy_count"][:3] == [0, 0, 0]
-        assert e["metrics"]["timeouts"] == e["not_arrived"]
-        per = np.array([[np.nan if v is None else v for v in row] for row in e["ttd_per_scenario"]])
-        np.testing.assert_allclose(per.ravel(), np.where(arrival >= 0, arrival * dt, np.nan))
-    assert report["config"]["agents"] == [N]
-    names = experiment_names(N)
-    test = block["tests"][f"{names['scn']}_vs_{names['full']}"]
-    assert test["n_a"] == block["experiments"][names["scn"]]["arrived"]
-    assert test["n_b"] == block["experiments"][names["full"]]["arrived"]
-    steps = block["tests"][f"entropy_{names['scn']}_vs_{names['reduced']}"]["p_per_step"]
-    assert steps[:3] == [None, None, None]
+            tr = r[c.key]
+            a = tr.arrival_steps[agents]
+            rows_t.append(np.where(a >= 0, a * tr.dt, np.nan))
+            h = entropy_samples(tr, agents, models[m], MAX_STEPS + 1)
+            for row, step in enumerate(a):
+                if step >= 0:
+                    h[row, max(step, 3):] = 0.0  # the arrival rule of every condition
+            rows_e.append(h.mean(axis=0))
+        ttd[c.key], ent[c.key] = np.array(rows_t), np.array(rows_e)
+        e = cell["experiments"][c.name(N)]
+        got = np.array([np.nan if v is None else v for v in e["ttd_scenario_mean"]])
+        np.testing.assert_allclose(got, ttd[c.key].mean(axis=1), rtol=1e-12)
+        assert e["arrived"] == int(np.isfinite(ttd[c.key]).sum())
+    paired = 0
+    for key, comp in cell["comparisons"].items():
+        ka = next(c.key for c in conditions(PLANNERS) if c.name(N) == comp["a"])
+        kb = next(c.key for c in conditions(PLANNERS) if c.name(N) == comp["b"])
+        if "ttd" in comp:
+            a, b = ttd[ka].mean(axis=1), ttd[kb].mean(axis=1)
+            ok = np.isfinite(a) & np.isfinite(b)
+            t = comp["ttd"]
+            assert t["n_pairs"] == int(ok.sum()), key
+            paired += int(ok.sum() >= 2)
+            if not ok.any():  # e.g. a scene in which nobody arrived within the time limit
+                assert t["mean_diff"] is None and t["p_wilcoxon"] is None, key
+                continue
+            assert t["mean_diff"] == pytest.approx((a[ok] - b[ok]).mean(), abs=1e-12)
+            ref = _p_or_none(sps.wilcoxon, a[ok], b[ok]) if np.any(a[ok] != b[ok]) else None
+            assert t["p_wilcoxon"] == pytest.approx(ref), key
+            if np.std(a[ok] - b[ok]) > 0:
+                assert t["p_ttest_rel"] == pytest.approx(sps.ttest_rel(a[ok], b[ok]).pvalue)
+            assert t["p_welch"] == pytest.approx(
+                sps.ttest_ind(a[np.isfinite(a)], b[np.isfinite(b)], equal_var=False).pvalue)
+        e = comp["entropy"]
+        steps = list(range(3, MAX_STEPS + 1))
+        assert e["steps"] == steps and "Benjamini-Hochberg" in e["correction"]
+        raw = []
+        for T in steps:
+            xa, xb = ent[ka][:, T], ent[kb][:, T]
+            raw.append(_p_or_none(sps.wilcoxon, xa, xb) if np.any(xa != xb) else None)
+        assert e["p_wilcoxon"] == pytest.approx(raw), key
+        defined = [p for p in raw if p is not None]
+        if defined:
+            q = sps.false_discovery_control(defined, method="bh")
+            got = [p for p in e["p_wilcoxon_bh"] if p is not None]
+            np.testing.assert_allclose(got, q, rtol=1e-12)
+        wa, wb = ent[ka][:, 25:32].mean(axis=1), ent[kb][:, 25:32].mean(axis=1)
+        w = e["window"]
+        assert w["steps"] == [25, 31]
+        assert w["mean_diff"] == pytest.approx((wa - wb).mean(), abs=1e-12)
+        ref = _p_or_none(sps.wilcoxon, wa, wb) if np.any(wa != wb) else None
+        assert w["p_wilcoxon"] == pytest.approx(ref), key
+    assert paired >= 3  # the TTD tests were exercised on real pairs
+    with np.load(study / "samples.npz") as z:
+        for c in conditions(PLANNERS):
+            np.testing.assert_allclose(z[f"leave/n{N}/{c.key}/entropy"], ent[c.key], rtol=1e-6,
+                                       atol=1e-6)
 
 
-def test_playback_is_the_scn_run_without_agent_1(study: Path) -> None:
-    path = study / "runs" / f"n{N}" / "scenario_000.npz"
-    r = load_result(path)
-    with np.load(path) as z:
-        positions = z["scn.positions"]
-        arrival = z["scn.arrival_steps"]
-        starts = z["scn.starts"]
-    np.testing.assert_array_equal(r["playback"].positions, positions[:, 1:])
-    np.testing.assert_array_equal(r["playback"].arrival_steps, arrival[1:])
-    np.testing.assert_array_equal(r["playback"].starts, starts[1:])
-    assert r["scn"].policies[0] == "scn" and set(r["scn"].policies[1:]) == {"sf"}
-    assert r["playback"].policies == ["sf"] * (N - 1)
+def test_one_arrival_rule_for_every_conditions_entropy(study: Path) -> None:
+    """Every condition has a sample at every step from T_p - 1 on, 0 once all have arrived."""
+    results = [load_result(p, PLANNERS) for p in _runs(study)]
+    with np.load(study / "samples.npz") as z:
+        for c in conditions(PLANNERS):
+            ent = z[f"leave/n{N}/{c.key}/entropy"]
+            assert ent.shape == (SCENARIOS, MAX_STEPS + 1)
+            assert np.isnan(ent[:, :3]).all() and np.isfinite(ent[:, 3:]).all(), c.key
+            for s, r in enumerate(results):
+                arrival = r[c.key].arrival_steps[measured_agents(c.role, N)]
+                if (arrival >= 0).all():
+                    assert (ent[s, max(arrival.max(), 3):] == 0.0).all(), (c.key, s)
+                    assert (ent[s, 3:arrival.min()] > 0).all(), (c.key, s)
+
+
+def test_playback_is_the_agent_run_without_agent_1(study: Path) -> None:
+    path = _runs(study)[0]
+    r = load_result(path, PLANNERS)
+    for p in PLANNERS:
+        agent, play = Condition("agent", p).key, Condition("playback", p).key
+        with np.load(path) as z:
+            positions = z[f"{agent}.positions"]
+            arrival = z[f"{agent}.arrival_steps"]
+        np.testing.assert_array_equal(r[play].positions, positions[:, 1:])
+        np.testing.assert_array_equal(r[play].arrival_steps, arrival[1:])
+        assert r[agent].policies[0] == p.name and set(r[agent].policies[1:]) == {"sf"}
+        assert r[play].policies == ["sf"] * (N - 1)
+        np.testing.assert_array_equal(r[agent].starts, r["full"].starts)
     assert r["reduced"].n_agents == N - 1
-    # The reduced scene is the same scenario without agent 0.
     np.testing.assert_array_equal(r["reduced"].starts, r["full"].starts[1:])
     np.testing.assert_array_equal(r["reduced"].goals, r["full"].goals[1:])
-    np.testing.assert_array_equal(r["scn"].starts, r["full"].starts)
+
+
+def test_bootstrap_interval_is_scipys(study: Path) -> None:
+    report = json.loads((study / "report.json").read_text())
+    t = report["cells"]["leave"][str(N)]["comparisons"]["1SCNv2SF vs 3SF"]["ttd"]
+    assert t["n_pairs"] >= 2
+    a = np.array([np.nan if v is None else v for v in
+                  report["cells"]["leave"][str(N)]["experiments"]["1SCNv2SF"]["ttd_scenario_mean"]])
+    b = np.array([np.nan if v is None else v for v in
+                  report["cells"]["leave"][str(N)]["experiments"]["3SF"]["ttd_scenario_mean"]])
+    ok = np.isfinite(a) & np.isfinite(b)
+    d = a[ok] - b[ok]
+    if np.all(d == d[0]):
+        assert t["ci95"] == [d[0], d[0]]
+        return
+    res = sps.bootstrap((d,), np.mean, n_resamples=9999, method="percentile",
+                        rng=np.random.default_rng(20170924))
+    assert t["ci95"] == pytest.approx(list(res.confidence_interval))
+    assert t["ci95"][0] <= t["mean_diff"] <= t["ci95"][1]
 
 
 def test_resume_skips_done_scenarios(study: Path, checkpoints: Path,
                                      capsys: pytest.CaptureFixture[str]) -> None:
-    runs = sorted((study / "runs" / f"n{N}").iterdir())
+    runs = _runs(study)
     before = {p: p.stat().st_mtime_ns for p in runs}
     code, out, _ = _cli(_args(study, checkpoints), capsys)
     assert code == 0
-    assert "0 scenarios simulated, 2 done before" in out
+    assert f"0 scenarios simulated, {SCENARIOS} done before" in out
     assert {p: p.stat().st_mtime_ns for p in runs} == before
     # A deleted scenario is redone, identically (a seed fully determines a run).
     with np.load(runs[1]) as z:
-        old = {k: z[k] for k in z.files if k != "wall_time_s"}
+        old = {k: z[k] for k in z.files if not k.startswith("wall_time_s")}
     runs[1].unlink()
     code, out, _ = _cli(_args(study, checkpoints), capsys)
-    assert code == 0 and "1 scenarios simulated, 1 done before" in out
+    assert code == 0 and f"1 scenarios simulated, {SCENARIOS - 1} done before" in out
     assert runs[0].stat().st_mtime_ns == before[runs[0]]
     with np.load(runs[1]) as z:
         for k, v in old.items():
@@ -164,6 +290,8 @@ def test_refuses_a_folder_of_another_study(study: Path, checkpoints: Path, tmp_p
     code, _, err = _cli(_args(study, checkpoints, "--seed", "8"), capsys)
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("scn-mujoco: error:") and "seed" in err
+    code, _, err = _cli(_args(study, checkpoints, "--planner", "scn"), capsys)
+    assert code == 2 and "planners" in err
     other = tmp_path / "busy"
     other.mkdir()
     (other / "notes.txt").write_text("mine")
@@ -183,6 +311,16 @@ def test_refuses_a_folder_of_another_study(study: Path, checkpoints: Path, tmp_p
         (["--max-steps", "0"], "--max-steps"),
         (["--workers", "0"], "--workers"),
         (["--seed", "-1"], "--seed"),
+        (["--planner", "warp"], "unknown policy 'warp'"),
+        (["--planner", "scn,scn"], "twice"),
+        (["--lambda", "0,2"], "[0, 1]"),
+        (["--lambda", "0,x"], "comma-separated numbers"),
+        (["--planner", "straight", "--lambda", "0.5"], "add scn"),
+        (["--arrived", "park"], "--arrived"),
+        (["--arrived", "leave,leave"], "twice"),
+        (["--crowd", "zombies"], "unknown crowd"),
+        (["--efficiency", "feet"], "--efficiency"),
+        (["--variation", "wild"], "--variation"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(change: list[str], needle: str, checkpoints: Path,
@@ -208,8 +346,7 @@ def test_entropy_samples_match_a_direct_model_call(study: Path, checkpoints: Pat
     from scn_mujoco.training.features import build_inputs
     from scn_mujoco.training.model import entropy
 
-    r = load_result(study / "runs" / f"n{N}" / "scenario_000.npz")
-    traj = r["full"]
+    traj = load_result(_runs(study)[0], PLANNERS)["full"]
     model, _ = load_checkpoint(checkpoints / f"scn_n{N}_context.safetensors")
     h = entropy_samples(traj, np.array([1, 2]), model, MAX_STEPS + 1)
     assert h.shape == (2, MAX_STEPS + 1)
@@ -224,48 +361,68 @@ def test_entropy_samples_match_a_direct_model_call(study: Path, checkpoints: Pat
     assert count[3] == 2 and mean[3] == pytest.approx(h[:, 3].mean())
 
 
-def test_statistics_helpers() -> None:
-    ttd = np.array([[1.0, np.nan], [3.0, 5.0]])
-    s = ttd_summary(ttd)
-    assert s["arrived"] == 3 and s["not_arrived"] == 1 and s["ttd_mean"] == pytest.approx(3.0)
-    a = np.array([[1.0, 2.0], [2.0, 3.0], [np.nan, 1.0], [1.5, 2.5]])
-    b = a + 1.0 + np.array([[0.1, 0.0], [0.0, 0.2], [0.0, 0.0], [0.3, 0.1]])
-    b[2, 0] = 2.0  # scenario 2: agent 0 arrived in b only, so it is no pair
-    t = ttd_tests(a, b)
-    assert t["n_a"] == 7 and t["n_b"] == 8 and t["n_pairs"] == 3
-    assert t["p"] is not None and t["paired_p"] is not None and t["paired_p"] < 0.05
-    assert t["paired_mean_diff"] < 0
-    lo = np.array([[np.nan, 1.0, 1.1], [np.nan, 1.2, 0.9], [np.nan, 1.1, np.nan]])
-    hi = np.array([[np.nan, 3.0, 1.0], [np.nan, 3.1, 1.2], [np.nan, 2.9, 1.1]])
-    res = per_step_tests(lo, hi)
-    assert res["p_per_step"][0] is None and res["significant_lower_steps"] == [1]
-
-
-def test_parallel_workers_give_the_same_runs(study: Path, checkpoints: Path,
-                                             tmp_path: Path) -> None:
+def test_parallel_workers_give_the_same_runs_and_report(study: Path, checkpoints: Path,
+                                                        tmp_path: Path) -> None:
     out = tmp_path / "parallel"
     args = _args(out, checkpoints)
     args[args.index("--workers") + 1] = "2"
     assert main(args) == 0
-    for s in range(SCENARIOS):
-        name = Path("runs") / f"n{N}" / f"scenario_{s:03d}.npz"
-        with np.load(study / name) as a, np.load(out / name) as b:
+    for a_path, b_path in zip(_runs(study), _runs(out), strict=True):
+        with np.load(a_path) as a, np.load(b_path) as b:
             assert sorted(a.files) == sorted(b.files)
             for k in a.files:
-                if k != "wall_time_s":
-                    np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}: {k}")
-    ra = json.loads((study / "report.json").read_text())["agents"]
-    rb = json.loads((out / "report.json").read_text())["agents"]
+                if not k.startswith("wall_time_s"):
+                    np.testing.assert_array_equal(a[k], b[k], err_msg=f"{a_path.name}: {k}")
+    ra = json.loads((study / "report.json").read_text())["cells"]
+    rb = json.loads((out / "report.json").read_text())["cells"]
     assert ra == rb
 
 
-def test_hallway_study_runs(checkpoints: Path, tmp_path: Path) -> None:
+def test_straight_control_alone_in_the_hallway_needs_no_scn_model(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    models = _save_models(tmp_path / "ctx", (N - 1, N), action=False)
     out = tmp_path / "hallway"
-    args = _args(out, checkpoints, "--arena", "hallway")
+    args = _args(out, models, "--arena", "hallway")
     args[args.index("--scenarios") + 1] = "1"
-    assert main(args) == 0
+    args[args.index("--planner") + 1] = "straight"
+    code, stdout, err = _cli(args, capsys)
+    assert code == 0, err
     report = json.loads((out / "report.json").read_text())
     assert report["config"]["arena"] == "hallway"
-    e = report["agents"][str(N)]["experiments"]["2SF"]
-    assert e["arrived"] + e["not_arrived"] == N - 1
-    assert (out / "fig9_ttd.png").is_file()
+    cell = report["cells"]["leave"][str(N)]
+    assert set(cell["experiments"]) == {"3SF", "2SF", "1STRAIGHTv2SF", "1STRAIGHTv2SF-1STRAIGHT"}
+    assert cell["experiments"]["1STRAIGHTv2SF"]["agent1"]["policy"] == "straight"
+    assert "scn_n3_action" not in report["models"]
+    assert "[leave, n=3, STRAIGHT]" in stdout
+
+
+def test_lambda_sweep_names_its_planners_and_draws_its_figure(
+        checkpoints: Path, tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    args = _args(out, checkpoints, "--lambda", "0,1")
+    args[args.index("--scenarios") + 1] = "2"
+    assert main(args) == 0
+    report = json.loads((out / "report.json").read_text())
+    exps = report["cells"]["leave"][str(N)]["experiments"]
+    for name in ("1SCN[lambda=0]v2SF", "1SCN[lambda=1]v2SF", "1STRAIGHTv2SF"):
+        assert name in exps
+    assert exps["1SCN[lambda=1]v2SF"]["planner"]["lam"] == 1.0
+    assert (out / f"fig_lambda_n{N}_leave.png").is_file()
+    # lambda = 1: every decision of the SCN agent is the most efficient collision-free action
+    r = load_result(out / "runs" / "leave" / f"n{N}" / "scenario_000.npz",
+                    parse_planners("scn,straight", (0.0, 1.0)))
+    ex = r["agent:scn_lambda1"].extras
+    for k in np.flatnonzero(np.isfinite(ex["chosen_action"]) & (ex["fallback"] == 0)):
+        free = ex["collision_free"][k].astype(bool)
+        assert ex["cost_E"][k][int(ex["chosen_action"][k])] == pytest.approx(
+            ex["cost_E"][k][free].min())
+
+
+def test_dry_run_estimates_and_writes_nothing(checkpoints: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "planned"
+    code, stdout, err = _cli(_args(out, checkpoints, "--dry-run"), capsys)
+    assert code == 0, err
+    assert "estimate for 3 scenario tasks with 1 workers" in stdout
+    assert "measured 2 scenarios" in stdout
+    assert not out.exists()

@@ -92,14 +92,14 @@ def test_two_cell_sweep_writes_studies_and_index(swept: Path):
         report = json.loads((swept / "cells" / name / "report.json").read_text())
         assert cell["done"] and report["config"]["seed"] == cell["values"]["seed"]
         assert cell["headline"] == headline(report)
-        exps = cell["headline"][str(N)]["experiments"]
+        exps = cell["headline"][f"leave/{N}"]["experiments"]
         assert set(exps) == {"3SF", "1SCNv2SF", "2SF", "1SCNv2SF-1SCN"}
         assert exps["3SF"]["arrived"] + exps["3SF"]["not_arrived"] == N - 1
-        assert exps["3SF"]["ttd_mean"] == report["agents"][str(N)]["experiments"]["3SF"][
+        assert exps["3SF"]["ttd_mean"] == report["cells"]["leave"][str(N)]["experiments"]["3SF"][
             "ttd_mean"]
     a, b = (json.loads((swept / "cells" / n / "report.json").read_text())
             for n in ("000_seed-3", "001_seed-4"))
-    assert a["agents"] != b["agents"]  # other seeds, other scenarios
+    assert a["cells"] != b["cells"]  # other seeds, other scenarios
 
 
 _KILL_AFTER_FIRST_CELL = """
@@ -135,10 +135,10 @@ def test_killed_sweep_resumes_to_the_same_index(swept: Path, checkpoints: Path, 
     assert {k: v["headline"] for k, v in got.items()} == {k: v["headline"]
                                                           for k, v in want.items()}
     for name in want:
-        path = Path("cells") / name / "runs" / f"n{N}" / "scenario_000.npz"
+        path = Path("cells") / name / "runs" / "leave" / f"n{N}" / "scenario_000.npz"
         with np.load(swept / path) as x, np.load(out / path) as y:
             for k in x.files:
-                if k != "wall_time_s":
+                if not k.startswith("wall_time_s"):
                     np.testing.assert_array_equal(x[k], y[k], err_msg=k)
 
 

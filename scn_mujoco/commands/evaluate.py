@@ -1,10 +1,12 @@
-"""``scn-mujoco evaluate``: the paper's evaluation study (section VII, Figs. 9 and 10).
+"""``scn-mujoco evaluate``: the paper's evaluation study (section VII) with a control.
 
-For every agent count n and scenario s the four experiments nSF, 1SCNv(n-1)SF, (n-1)SF and
-1SCNv(n-1)SF-1SCN (for n = 4: 4SF, 1SCNv3SF, 3SF, 1SCNv3SF-1SCN) run on the same scenario;
-results land in ``--out`` (runs/, report.json, report.md, fig9_ttd.png,
-fig10_entropy_n{n}.png). A rerun with the same arguments resumes: finished scenarios are
-skipped and the report is rebuilt.
+For every agent count n, arrival rule and scenario s, the same scenario runs nSF, (n-1)SF and,
+for every planner P under test (``--planner``, default ``scn``), 1Pv(n-1)SF and its playback
+1Pv(n-1)SF-1P (for n = 4 and P = scn: 4SF, 3SF, 1SCNv3SF, 1SCNv3SF-1SCN; with ``straight``
+also 1STRAIGHTv3SF and 1STRAIGHTv3SF-1STRAIGHT). Results land in ``--out`` (runs/, report.json,
+report.md, samples.npz, figures). A rerun with the same arguments resumes: finished scenarios
+are skipped and the report is rebuilt. ``--dry-run`` measures a few scenarios in a temporary
+folder and prints the estimated cost without writing anything under ``--out``.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import os
 from pathlib import Path
 
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
-from scn_mujoco.constants import DT, TIME_LIMIT
+from scn_mujoco.constants import DT, LAMBDA, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.locking import output_lock
 from scn_mujoco.validation import (
@@ -40,6 +42,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--arena", default="atrium", help="atrium or hallway (default atrium)")
     p.add_argument("--seed", type=seed, default=0, help="study seed in [0, 2**63) (default 0)")
     p.add_argument("--out", required=True, help="output directory (resumed when it exists)")
+    p.add_argument("--planner", default="scn",
+                   help="planners under test for agent #1, comma-separated policy names"
+                        " (scn, straight, or pkg.module:factory); default scn")
+    p.add_argument("--lambda", dest="lambdas", default=None,
+                   help=f"SCN lambdas to sweep, comma-separated in [0, 1] (default {LAMBDA})")
+    p.add_argument("--efficiency", default="metres", choices=("metres", "action_lengths"),
+                   help="unit of the SCN cost's E: metres (the paper's, default) or"
+                        " action_lengths (ablation only)")
+    p.add_argument("--arrived", default="leave",
+                   help="what arrived robots do: leave (stop colliding, ignored by the"
+                        " others), stay (parked obstacles), or leave,stay for both (default"
+                        " leave)")
+    p.add_argument("--crowd", default="sf",
+                   help="policy of the measured agents #2..#n: sf or orca (default sf)")
+    p.add_argument("--variation", default="none",
+                   help="scenario variation: none (the paper's set-up, default) or dataset (the"
+                        " training datasets' Gaussian offsets and parameter spreads)")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="simulation processes (default: the number of CPU cores)")
     p.add_argument("--checkpoint-dir", default=None,
@@ -48,6 +67,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=positive_int, default=None,
                    help=f"time limit in control steps of {DT} s"
                         f" (default {round(TIME_LIMIT / DT)} = {TIME_LIMIT:.0f} s)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="measure 2 scenarios per cell in a temporary folder and print the"
+                        " estimated cost; nothing is written under --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_backend_arguments(p)
     p.set_defaults(func=handle)
@@ -55,8 +77,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def config_from_args(args: argparse.Namespace):
     """The validated :class:`~scn_mujoco.study.StudyConfig` of the command line."""
-    from scn_mujoco.study import StudyConfig, parse_agents
+    from scn_mujoco.study import StudyConfig, parse_agents, parse_planners
+    from scn_mujoco.study.experiments import parse_floats
 
+    lambdas = parse_floats(args.lambdas, "--lambda") if args.lambdas is not None else None
+    arrivals = tuple(a.strip() for a in args.arrived.split(",") if a.strip())
     cfg = StudyConfig(
         arena=args.arena,
         agents=tuple(sorted(parse_agents(args.agents))),
@@ -64,6 +89,10 @@ def config_from_args(args: argparse.Namespace):
         seed=args.seed,
         max_steps=args.max_steps if args.max_steps is not None else round(TIME_LIMIT / DT),
         checkpoint_dir=Path(args.checkpoint_dir) if args.checkpoint_dir else None,
+        planners=parse_planners(args.planner, lambdas, args.efficiency),
+        arrivals=arrivals,
+        crowd=args.crowd.strip().lower(),
+        variation=args.variation.strip().lower(),
     )
     cfg.validate()
     return cfg
@@ -78,17 +107,31 @@ def handle(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be positive, got {workers}")
     check_count(workers, "--workers", high=MAX_WORKERS)
     check_steps(cfg.max_steps, max(cfg.agents), processes=workers)
-    out = check_output_dir(args.out)
     backend = spec_from_args(args)
     backend.preflight()
+    if args.dry_run:
+        from scn_mujoco.study.estimate import estimate_cost
+
+        est = estimate_cost(cfg, workers=workers)
+        cells = ", ".join(f"{c} {v:.2f} s" for c, v in est["simulation_s_per_scenario"].items())
+        print(f"measured {est['measured_scenarios']} scenarios (simulation per scenario: {cells})")
+        print(f"analysis per scenario task {est['analysis_s_per_scenario']:.2f} s, report"
+              f" overhead {est['report_fixed_s']:.1f} s")
+        print(f"estimate for {est['tasks']} scenario tasks with {workers} workers:"
+              f" simulation {est['simulation_s'] / 60:.1f} min, analysis"
+              f" {est['analysis_s'] / 60:.1f} min, total {est['total_s'] / 60:.1f} min")
+        return 0
+    out = check_output_dir(args.out)
     with output_lock(out):
         report = run_study(cfg, out, workers=workers, progress=not args.quiet, backend=backend)
     run = report["run"]
     print(f"{run['simulated']} scenarios simulated, {run['done_before']} done before"
           f" ({run['wall_time_s']:.1f} s)")
-    for block in report["agents"].values():
-        for claim in block["claims"].values():
-            print(f"- {claim['text']}")
+    for arrival, by_n in report["cells"].items():
+        for n, cell in by_n.items():
+            for label, claims in cell["claims"].items():
+                for claim in claims.values():
+                    print(f"- [{arrival}, n={n}, {label}] {claim['text']}")
     figs = ", ".join(sorted(p.name for p in out.glob("fig*.png")))
     print(f"wrote {out / 'report.json'}, {out / 'report.md'}, {figs}")
     return 0

@@ -1,10 +1,12 @@
 """What determines a study, its checkpoints, and the output folder's ``config.json``.
 
-A study is determined by (arena, agent counts, number of scenarios, seed, time limit, robot) and
-the SCN model it runs (identified by its sha256). ``config.json`` records these; a rerun into the
-same folder resumes only when they agree, and a non-empty folder without a ``config.json`` is
-refused (it is not a study of this program). The context-only evaluation models are only used
-for the report, which is recomputed on every run, so they are recorded but do not block resuming.
+A study is determined by (arena, agent counts, number of scenarios, seed, time limit, robot, the
+crowd policy, the planners under test with their options, the arrival rules) and the SCN models
+it runs (identified by their sha256). ``config.json`` records these; a rerun into the same
+folder resumes only when they agree, and a non-empty folder without a ``config.json`` is refused
+(it is not a study of this program). The context-only evaluation models are only used for the
+report, which is recomputed on every run, so they are recorded (file and sha256) but do not
+block resuming.
 """
 
 from __future__ import annotations
@@ -19,15 +21,23 @@ from typing import Any
 from scn_mujoco.arenas import ARENAS
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.trajectory import ARRIVAL_RULES
+
+from .experiments import CROWD_LABELS, PlannerSpec
 
 STUDY_FORMAT = "scn-mujoco-study"
-STUDY_FORMAT_VERSION = 1
+STUDY_FORMAT_VERSION = 2
 CONFIG_NAME = "config.json"
 #: config.json keys that must agree for a rerun to resume into an existing folder.
 IDENTITY_KEYS = (
     "format", "format_version", "arena", "agents", "scenarios", "seed", "max_steps", "robot",
-    "dt", "physics_timestep", "goal_radius", "scn_checkpoints",
+    "dt", "physics_timestep", "goal_radius", "scn_checkpoints", "crowd", "planners", "arrivals",
+    "variation",
 )
+#: Scenario variations of a study: ``none`` (the paper's set-up: starts on the start curve,
+#: destinations opposite, the paper's social-force parameters) or ``dataset`` (the training
+#: datasets' Gaussian offsets and parameter spreads, ``scenarios.Variation()``).
+VARIATIONS = ("none", "dataset")
 MAX_SCENARIOS = 1000  # file names use 3 digits
 
 
@@ -44,6 +54,10 @@ class StudyConfig:
         max_steps: time limit [control steps of dt = 0.2 s].
         robot: robot of every agent (shipped name).
         checkpoint_dir: folder holding ``scn_n{n}_action`` and ``scn_n{n}_context`` checkpoints.
+        planners: the planners under test for agent #1 (default: SCN at lambda = 0.6).
+        arrivals: arrival rules, each ``leave`` or ``stay``; every condition runs under each.
+        crowd: the measured agents' policy, ``sf`` or ``orca``.
+        variation: the scenarios' variation, ``none`` (the paper's) or ``dataset``.
     """
 
     arena: str
@@ -53,6 +67,10 @@ class StudyConfig:
     max_steps: int = int(round(TIME_LIMIT / DT))
     robot: str = "disc"
     checkpoint_dir: Path | None = None
+    planners: tuple[PlannerSpec, ...] = (PlannerSpec("scn", 0.6),)
+    arrivals: tuple[str, ...] = ("leave",)
+    crowd: str = "sf"
+    variation: str = "none"
 
     def validate(self) -> None:
         """Raise ConfigError on any invalid field (nothing is written)."""
@@ -74,6 +92,25 @@ class StudyConfig:
             raise ConfigError(f"--seed must be non-negative, got {self.seed}")
         if self.max_steps <= 0:
             raise ConfigError(f"--max-steps must be positive, got {self.max_steps}")
+        if not self.planners:
+            raise ConfigError("--planner needs at least one planner, e.g. scn,straight")
+        if not self.arrivals or any(a not in ARRIVAL_RULES for a in self.arrivals):
+            raise ConfigError(f"--arrived must be leave, stay or leave,stay, got"
+                              f" {','.join(self.arrivals)!r}")
+        if len(set(self.arrivals)) != len(self.arrivals):
+            raise ConfigError(f"--arrived lists a rule twice: {','.join(self.arrivals)}")
+        if self.crowd not in CROWD_LABELS:
+            raise ConfigError(f"unknown crowd {self.crowd!r}; choose one of:"
+                              f" {', '.join(CROWD_LABELS)}")
+        if self.variation not in VARIATIONS:
+            raise ConfigError(f"unknown --variation {self.variation!r}; choose one of:"
+                              f" {', '.join(VARIATIONS)}")
+        check_policies(self)
+
+    @property
+    def uses_scn(self) -> bool:
+        """Whether a planner under test is the SCN planner (it needs the action models)."""
+        return any(p.is_scn for p in self.planners)
 
     def models_dir(self) -> Path:
         """The checkpoint folder (default: the shipped ``assets/models``)."""
@@ -96,6 +133,25 @@ class StudyConfig:
         return sorted({m for n in self.agents for m in (n, n - 1)})
 
 
+def check_policies(cfg: StudyConfig) -> None:
+    """Raise ConfigError when a planner under test or the crowd policy is unknown or broken.
+
+    Planners are resolved through the policy registry (built-ins, entry points, import paths);
+    the crowd must be a registered crowd policy (``sf``; ``orca`` once registered).
+    """
+    from scn_mujoco.policies import policy_spec
+
+    for p in cfg.planners:
+        policy_spec(p.name)
+    try:
+        spec = policy_spec(cfg.crowd)
+    except ConfigError:
+        raise ConfigError(f"crowd {cfg.crowd!r} is not a registered policy in this build"
+                          ) from None
+    if spec.role != "crowd":
+        raise ConfigError(f"--crowd {cfg.crowd} is not a crowd policy")
+
+
 def parse_agents(text: str) -> tuple[int, ...]:
     """``"3,4"`` -> (3, 4); raises ConfigError on anything else."""
     message = f"--agents must be comma-separated integers like 3,4, got {text!r}"
@@ -112,7 +168,8 @@ def check_checkpoints(cfg: StudyConfig) -> dict[str, Any]:
     """Load (and so verify) every model the study needs; return their identities.
 
     Returns:
-        ``{"scn_checkpoints": {n: {"file", "sha256"}}, "context_checkpoints": {m: {...}}}``.
+        ``{"scn_checkpoints": {n: {"file", "sha256"}}, "context_checkpoints": {m: {...}}}``
+        (no SCN checkpoints when no planner under test is SCN); sha256 is the weights file's.
 
     Raises:
         CheckpointError: a missing, corrupt or mismatched checkpoint (named).
@@ -128,14 +185,26 @@ def check_checkpoints(cfg: StudyConfig) -> dict[str, Any]:
                 " `scn-mujoco train` or pass --checkpoint-dir)"
             )
         load_checkpoint(path, expect_n=n, expect_action=action)
-        return {"file": str(path), "sha256": str(read_metadata(path)["weights_sha256"])}
+        return {"file": _shown_path(path), "sha256": str(read_metadata(path)["weights_sha256"])}
 
     return {
-        "scn_checkpoints": {str(n): ident(cfg.action_checkpoint(n), n, True) for n in cfg.agents},
+        "scn_checkpoints": {str(n): ident(cfg.action_checkpoint(n), n, True)
+                            for n in (cfg.agents if cfg.uses_scn else ())},
         "context_checkpoints": {
             str(m): ident(cfg.context_checkpoint(m), m, False) for m in cfg.context_sizes()
         },
     }
+
+
+def _shown_path(path: Path) -> str:
+    """``assets/models/<file>`` for a shipped checkpoint, else the path as given."""
+    from scn_mujoco.training.checkpoint import default_checkpoint_path
+
+    shipped = default_checkpoint_path(3, with_action=True).parent.resolve()
+    resolved = Path(path).resolve()
+    if resolved.parent == shipped:
+        return f"assets/models/{resolved.name}"
+    return str(path)
 
 
 def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, Any]:
@@ -152,12 +221,20 @@ def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, An
         "dt": DT,
         "physics_timestep": PHYSICS_TIMESTEP,
         "goal_radius": GOAL_RADIUS,
+        "crowd": cfg.crowd,
+        "planners": [p.record() for p in cfg.planners],
+        "arrivals": list(cfg.arrivals),
         "scn_checkpoints": {k: v["sha256"] for k, v in checkpoints["scn_checkpoints"].items()},
         "context_checkpoints": {
             k: v["sha256"] for k, v in checkpoints["context_checkpoints"].items()
         },
-        "scenario_seed_rule": "SeedSequence([seed, n, s]) -> 63-bit; no variation",
-        "checkpoint_dir": str(cfg.models_dir()),
+        "model_files": {
+            **{f"scn_n{k}_action": v for k, v in checkpoints["scn_checkpoints"].items()},
+            **{f"scn_n{k}_context": v for k, v in checkpoints["context_checkpoints"].items()},
+        },
+        "variation": cfg.variation,
+        "scenario_seed_rule": f"SeedSequence([seed, n, s]) -> 63-bit; variation {cfg.variation}",
+        "checkpoint_dir": _shown_path(cfg.models_dir() / "x").rsplit("/", 1)[0],
     }
 
 

@@ -12,6 +12,12 @@ Window range: T runs from ``T_p - 1`` (the first full context) while the agent i
 i.e. up to ``arrival_step - 1`` for an agent that arrives and up to the last recorded sample for
 one that never does. The entropy at step T is measured on the state after T steps, so the x-axis
 of Fig. 10 is the control step T.
+
+**Arrival rule of the entropy (every condition alike)**: an agent that has arrived has entropy 0
+from its arrival step to the end of the time axis (the paper: once the agents quiesce at their
+goals "all entropies converge to zero"). So every measured agent of every condition has a sample
+at every step from ``T_p - 1`` to the time limit, and a profile at step T averages the same
+agents #2..#n of the same scenarios in every condition (:func:`entropy_with_arrivals`).
 """
 
 from __future__ import annotations
@@ -101,6 +107,31 @@ def entropy_samples(
     for row, s in enumerate(steps):
         out[row, s] = h[pos: pos + len(s)]
         pos += len(s)
+    return out
+
+
+def entropy_with_arrivals(
+    traj: Trajectory, agents: np.ndarray, model: Any, t_max: int
+) -> np.ndarray:
+    """:func:`entropy_samples` with the arrival rule: 0 from each agent's arrival step on.
+
+    Args:
+        traj: the experiment's trajectory (m agents).
+        agents: (A,) observing agents.
+        model: a context-only TopologyPredictor for m agents.
+        t_max: length of the time axis (time limit + 1).
+
+    Returns:
+        (A, t_max) entropies [nats]: NaN before step ``T_p - 1``, the model's entropy while the
+        agent is under way, 0 from its arrival step to ``t_max - 1``. An agent that never
+        arrives has samples up to the trajectory's last step (the time limit).
+    """
+    out = entropy_samples(traj, agents, model, t_max)
+    T_p = model.config.T_p
+    for row, i in enumerate(agents):
+        a = int(traj.arrival_steps[int(i)])
+        if a >= 0:
+            out[row, max(a, T_p - 1):] = 0.0
     return out
 
 

@@ -2,49 +2,89 @@
 
 Output folder layout::
 
-    DIR/config.json                         the study's arguments and model hashes
-    DIR/runs/n{n}/scenario_{s:03d}.npz      the three simulated experiments of a scenario
-    DIR/report.json, DIR/report.md          numbers, tables, claims
-    DIR/fig9_ttd.png, DIR/fig10_entropy_n{n}.png
+    DIR/config.json                                 the study's arguments and model hashes
+    DIR/runs/{arrival}/n{n}/scenario_{s:03d}.npz    the simulated conditions of a scenario
+    DIR/report.json, DIR/report.md                  numbers, tables, claims
+    DIR/samples.npz                                 per-scenario TTD and entropy of every cell
+    DIR/fig9_ttd_{arrival}.png, DIR/fig10_entropy_n{n}_{arrival}.png,
+    DIR/fig_lambda_n{n}_{arrival}.png (lambda sweeps)
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
-from .analysis import analyse
+import numpy as np
+from tqdm import tqdm
+
+from scn_mujoco.trajectory import save_npz_atomic
+
+from .analysis import ScenarioJob, analyse_cell, scenario_rows
 from .config import StudyConfig, check_checkpoints, config_record, prepare_out_dir
 from .figures import write_figures
 from .report import build_report, write_report
-from .runner import ScenarioTask, load_result, result_path, run_tasks
+from .runner import ScenarioTask, parallel_map, result_path, run_tasks
 
 
 def study_tasks(cfg: StudyConfig, out: Path) -> list[ScenarioTask]:
-    """Every (n, scenario) task of the study, n-major."""
+    """Every (arrival rule, n, scenario) task of the study, arrival-major then n-major."""
     return [
         ScenarioTask(arena=cfg.arena, n=n, index=s, seed=cfg.seed, max_steps=cfg.max_steps,
-                     robot=cfg.robot, checkpoint=str(cfg.action_checkpoint(n)),
-                     path=str(result_path(out, n, s)))
+                     robot=cfg.robot, arrival=arrival, crowd=cfg.crowd, planners=cfg.planners,
+                     variation=cfg.variation,
+                     checkpoint=str(cfg.action_checkpoint(n)) if cfg.uses_scn else "",
+                     path=str(result_path(out, n, s, arrival)))
+        for arrival in cfg.arrivals
         for n in cfg.agents
         for s in range(cfg.scenarios)
     ]
 
 
-def make_report(cfg: StudyConfig, out: Path, record: dict[str, Any]) -> dict[str, Any]:
-    """Analyse every saved scenario of the study and write report.json/.md and the figures."""
-    from scn_mujoco.training.checkpoint import load_checkpoint
+def write_samples(out: Path, cells: dict[str, dict[int, dict[str, Any]]]) -> None:
+    """``samples.npz``: ``{arrival}/n{n}/{condition}/ttd`` (S, n-1) [s] and ``.../entropy``
+    (S, t_max) [nats] per-scenario means, for every cell (float32 for entropy)."""
+    arrays: dict[str, Any] = {}
+    for arrival, by_n in cells.items():
+        for n, cell in by_n.items():
+            for key, s in cell["_samples"].items():
+                arrays[f"{arrival}/n{n}/{key}/ttd"] = s["ttd"]
+                arrays[f"{arrival}/n{n}/{key}/entropy"] = s["entropy"].astype(np.float32)
+    save_npz_atomic(out / "samples.npz", arrays)
 
-    models = {
-        m: load_checkpoint(cfg.context_checkpoint(m), expect_n=m, expect_action=False)[0]
-        for m in cfg.context_sizes()
-    }
-    blocks = {}
-    for n in cfg.agents:
-        results = [load_result(result_path(out, n, s)) for s in range(cfg.scenarios)]
-        blocks[n] = analyse(results, n, models, t_max=cfg.max_steps + 1)
-    report = build_report(blocks, record)
-    figures = write_figures(report, out)
+
+def make_report(cfg: StudyConfig, out: Path, record: dict[str, Any], *, workers: int = 1,
+                progress: bool = False) -> dict[str, Any]:
+    """Analyse every saved scenario and write report.json/.md, samples.npz and the figures.
+
+    The per-scenario analysis (metrics, entropy model calls) runs in ``workers`` processes.
+    """
+    ckpts = tuple((m, str(cfg.context_checkpoint(m))) for m in cfg.context_sizes())
+    jobs = [ScenarioJob(path=str(result_path(out, n, s, arrival)), n=n, arrival=arrival,
+                        planners=cfg.planners, context_checkpoints=ckpts,
+                        t_max=cfg.max_steps + 1)
+            for arrival in cfg.arrivals for n in cfg.agents for s in range(cfg.scenarios)]
+    bar = tqdm(total=len(jobs), unit="scenario", desc="analyse", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    rows = []
+    try:
+        for row in parallel_map(scenario_rows, jobs, workers, ordered=True):
+            rows.append(row)
+            bar.update(1)
+    finally:
+        bar.close()
+    cells: dict[str, dict[int, dict[str, Any]]] = {}
+    i = 0
+    for arrival in cfg.arrivals:
+        cells[arrival] = {}
+        for n in cfg.agents:
+            cells[arrival][n] = analyse_cell(rows[i: i + cfg.scenarios], n, cfg.planners,
+                                             arrival=arrival, crowd=cfg.crowd)
+            i += cfg.scenarios
+    report = build_report(cells, record, cfg.planners)
+    write_samples(out, cells)
+    figures = write_figures(cells, cfg.planners, cfg.arena, out)
     write_report(out, report, figures)
     return report
 
@@ -75,5 +115,5 @@ def run_study(
     record = config_record(cfg, checkpoints)
     prepare_out_dir(out, record)
     run = run_tasks(study_tasks(cfg, out), workers, progress=progress, backend=backend)
-    report = make_report(cfg, out, record)
+    report = make_report(cfg, out, record, workers=workers, progress=progress)
     return {**report, "run": run}

@@ -1,17 +1,17 @@
 """The study's report: ``report.json`` (every number), ``report.md`` (tables and claims).
 
-The two claims of the paper's section VII-B are checked per agent count n:
+The paper's two claims (section VII-B) are checked per cell (arrival rule, n) and planner under
+test P, always with the scenario as the unit and the Wilcoxon signed-rank test of the paired
+per-scenario means as the deciding test (p < 0.05):
 
-1. *SF agents reach their destinations faster in 1SCNv(n-1)SF than in nSF and (n-1)SF*: "yes"
-   when the mean TTD of agents #2..#n is lower than in both and both Student's t-tests give
-   p < 0.05; "faster, but not significantly" when lower without both p < 0.05; else "no".
-2. *Entropy falls lower in 1SCNv(n-1)SF and 1SCNv(n-1)SF-1SCN than in (n-1)SF*: compared on
-   the time steps where all three profiles have at least 2 samples, by the time-averaged profile
-   (mean over those steps) and the profile's minimum; "yes" when both time averages are lower
-   and each experiment is significantly lower (per-step t-test, p < 0.05) at one step or more,
-   "lower on average, but not significantly" when only the averages are lower, else "no". Note
-   that the n-agent experiments use the B_n evaluation model and (n-1)SF the B_(n-1) one, as in
-   the paper's Fig. 10.
+1. *The crowd agents reach their destinations faster in 1Pv(n-1)SF than in nSF and (n-1)SF*:
+   "yes" when the mean paired difference is negative and significant against both; "faster,
+   but not significantly" when negative against both; else "no". The straight-line control's
+   difference is reported beside it.
+2. *Entropy is lower with P in the scene* (the pre-registered window test, mean entropy over
+   steps 25-31, like for like): 1Pv(n-1)SF against nSF with the n-agent model, and the playback
+   1Pv(n-1)SF-1P against (n-1)SF with the (n-1)-agent model; "yes" when both are lower and
+   significant, "lower, but not significantly" when both are lower, else "no".
 """
 
 from __future__ import annotations
@@ -20,29 +20,40 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from scn_mujoco.training.checkpoint import jsonable
 
-from .analysis import common_steps
 from .config import write_json_atomic
-from .stats import ALPHA
+from .experiments import Condition, PlannerSpec
+from .stats import ALPHA, CORRECTION, PER_STEP_RANGE, WINDOW
 
 DEFINITIONS = {
-    "experiments": "role full = nSF, scn = 1SCNv(n-1)SF (agent index 0 = paper's agent #1 runs"
-                   " SCN), reduced = (n-1)SF (agent 0 removed), playback = 1SCNv(n-1)SF-1SCN"
-                   " (scn trajectories without agent 0)",
-    "measured_agents": "social-force agents #2..#n (indices 1..n-1 in nSF and 1SCNv(n-1)SF,"
-                       " all agents of the (n-1)-agent scenes)",
-    "ttd": "arrival step x dt [s] over arrived agents; non-arrivals counted in not_arrived",
-    "entropy": "entropy [nats] of P(tau | M_T^i) of the context-only model for the experiment's"
-               " agent count, in F_i; T from T_p-1 while agent i has not arrived; profile[T] ="
-               " mean over (scenario, agent) samples at control step T, entropy_count[T] = their"
-               " number",
-    "tests": "p/t: Student's t-test (scipy.stats.ttest_ind) on agent-level TTDs; paired_p:"
-             " ttest_rel and wilcoxon_p on per-scenario mean TTD over scenarios where all"
-             " measured agents arrived in both; entropy p_per_step: ttest_ind per step (None"
-             " where a side has < 2 samples)",
+    "conditions": "nSF: every agent social force; (n-1)SF: agent #1 removed; 1Pv(n-1)SF: agent"
+                  " #1 runs planner P; 1Pv(n-1)SF-1P: the 1Pv(n-1)SF trajectories without agent"
+                  " #1 (playback, treated as invisible)",
+    "measured_agents": "agents #2..#n (indices 1..n-1 in the n-agent scenes, all agents of the"
+                       " (n-1)-agent scenes)",
+    "arrival_rule": "leave: arrived robots brake, stop colliding and are ignored by the others;"
+                    " stay: arrived robots stay parked at their goals as obstacles (contacts and"
+                    " social force), they do not move",
+    "ttd": "arrival step x dt [s]; ttd_scenario_mean = mean over agents #2..#n of a scenario"
+           " (null when one of them did not arrive)",
+    "entropy": "entropy [nats] of P(tau | M_T^i), context-only model of the condition's own"
+               " scene size, in F_i; an arrived agent's entropy is 0 from its arrival step to"
+               " the end of the time axis (every condition alike); entropy_profile[T] = mean"
+               " over scenarios of the per-scenario mean over agents #2..#n",
+    "tests": "unit = scenario (per-scenario means of agents #2..#n), paired across conditions"
+             " sharing scenarios: p_wilcoxon (scipy.stats.wilcoxon, the deciding test),"
+             " p_ttest_rel (scipy.stats.ttest_rel), p_welch (scipy.stats.ttest_ind,"
+             " equal_var=False, unpaired); TTD also p_student_agents (the paper's agent-level"
+             " Student t-test, agents treated as independent; for comparison only)",
+    "effect_size": "mean_diff = mean over paired scenarios of a - b, ci95 = 95 % percentile"
+                   " bootstrap interval (9,999 resamples of scenarios), d_z = mean_diff /"
+                   " sd(diff)",
+    "per_step_correction": f"{CORRECTION} over the steps {PER_STEP_RANGE[0]}..{PER_STEP_RANGE[1]}"
+                           " at which the test is defined; significant = corrected Wilcoxon p"
+                           f" < {ALPHA}",
+    "window_test": f"pre-registered: mean entropy over steps {WINDOW[0]}-{WINDOW[1]} per"
+                   " scenario, paired tests as above",
 }
 
 
@@ -60,140 +71,86 @@ def _p(x: float | None) -> str:
     return f"{x:.2g}" if x >= 1e-3 else f"{x:.1e}"
 
 
-def ttd_claim(block: Mapping[str, Any]) -> dict[str, Any]:
-    """Claim 1 for one agent count (see the module docstring)."""
-    names = block["names"]
-    exps, tests = block["experiments"], block["tests"]
-    a = exps[names["scn"]]["ttd_mean"]
-    rows = []
-    for role in ("full", "reduced"):
-        t = tests[f"{names['scn']}_vs_{names[role]}"]
-        b = exps[names[role]]["ttd_mean"]
-        rows.append({"against": names[role], "mean": b, "p": t["p"], "paired_p": t["paired_p"],
-                     "faster": a is not None and b is not None and a < b,
-                     "significant": t["p"] is not None and t["p"] < ALPHA})
-    faster = all(r["faster"] for r in rows)
-    significant = all(r["significant"] for r in rows)
-    verdict = ("yes" if faster and significant else
-               "faster, but not significantly" if faster else "no")
-    parts = ", ".join(f"{_fmt(r['mean'])} s in {r['against']} (p = {_p(r['p'])})" for r in rows)
-    text = (f"SF agents reach their destinations faster in {names['scn']} than in"
-            f" {names['full']} and {names['reduced']}: {verdict} (mean {_fmt(a)} s vs {parts})")
-    return {"verdict": verdict, "mean": a, "against": rows, "text": text}
+def _ci(t: Mapping[str, Any], digits: int = 2) -> str:
+    ci = t.get("ci95")
+    d = _fmt(t.get("mean_diff"), digits)
+    return f"{d} [{_fmt(ci[0], digits)}, {_fmt(ci[1], digits)}]" if ci else d
 
 
-def entropy_claim(block: Mapping[str, Any]) -> dict[str, Any]:
-    """Claim 2 for one agent count (see the module docstring)."""
-    names = block["names"]
-    exps, tests = block["experiments"], block["tests"]
-    roles = ("scn", "playback", "reduced")
-    prof = {r: exps[names[r]]["entropy_profile"] for r in roles}
-    steps = common_steps([exps[names[r]]["entropy_count"] for r in roles])
-    avg = {r: float(np.mean([prof[r][T] for T in steps])) if steps else None for r in roles}
-    low = {r: float(np.min([prof[r][T] for T in steps])) if steps else None for r in roles}
-    sig = {r: tests[f"entropy_{names[r]}_vs_{names['reduced']}"]["significant_lower_steps"]
-           for r in ("scn", "playback")}
-    ref = avg["reduced"]
-    lower = ref is not None and all(avg[r] is not None and avg[r] < ref for r in ("scn",
-                                                                                 "playback"))
-    significant = all(len(sig[r]) > 0 for r in sig)
-    verdict = ("yes" if lower and significant else
-               "lower on average, but not significantly" if lower else "no")
-    rng = f"steps {steps[0]}..{steps[-1]}" if steps else "no common steps"
-    text = (
-        f"entropy falls lower in {names['scn']} and {names['playback']} than in"
-        f" {names['reduced']}: {verdict} (time-averaged over {rng}: {_fmt(avg['scn'], 3)} and"
-        f" {_fmt(avg['playback'], 3)} vs {_fmt(ref, 3)} nats; minima {_fmt(low['scn'], 3)},"
-        f" {_fmt(low['playback'], 3)} vs {_fmt(low['reduced'], 3)}; significantly lower at"
-        f" {len(sig['scn'])} and {len(sig['playback'])} steps)"
-    )
-    return {"verdict": verdict, "steps": steps, "time_average": {names[r]: avg[r] for r in roles},
-            "minimum": {names[r]: low[r] for r in roles},
-            "significant_lower_steps": {names[r]: sig[r] for r in sig}, "text": text}
+def _verdict(diffs: list[Mapping[str, Any] | None], yes: str, weak: str) -> str:
+    if any(t is None or t.get("mean_diff") is None for t in diffs):
+        return "undetermined"
+    lower = all(t["mean_diff"] < 0 for t in diffs)  # type: ignore[index]
+    sig = all(t["p_wilcoxon"] is not None and t["p_wilcoxon"] < ALPHA  # type: ignore[index]
+              for t in diffs)
+    return yes if lower and sig else weak if lower else "no"
 
 
-def build_report(blocks: Mapping[int, Mapping[str, Any]], config: Mapping[str, Any]
-                 ) -> dict[str, Any]:
-    """The report.json content from the per-n analyses (``_samples`` dropped)."""
-    agents: dict[str, Any] = {}
-    for n, block in sorted(blocks.items()):
-        entry = {k: v for k, v in block.items() if not k.startswith("_")}
-        entry["claims"] = {"ttd": ttd_claim(block), "entropy": entropy_claim(block)}
-        agents[str(n)] = entry
-    return jsonable({"agents": agents, "config": {**config, "definitions": DEFINITIONS}})
+def cell_claims(cell: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> dict[str, Any]:
+    """Claims 1 and 2 (module docstring) for every planner of one cell."""
+    names, comps = cell["names"], cell["comparisons"]
+    straight = next((p for p in planners if p.name == "straight"), None)
+    out: dict[str, Any] = {}
+    for p in planners:
+        a = names[Condition("agent", p).key]
+        pb = names[Condition("playback", p).key]
+        full, red = names["full"], names["reduced"]
+        t_full = comps[f"{a} vs {full}"]["ttd"]
+        t_red = comps[f"{a} vs {red}"]["ttd"]
+        ttd_v = _verdict([t_full, t_red], "yes", "faster, but not significantly")
+        text = (f"crowd agents reach their destinations faster in {a} than in {full} and {red}:"
+                f" {ttd_v} (per-scenario mean difference {_ci(t_full)} s vs {full}, Wilcoxon p ="
+                f" {_p(t_full['p_wilcoxon'])}; {_ci(t_red)} s vs {red}, p ="
+                f" {_p(t_red['p_wilcoxon'])}")
+        if straight is not None and p != straight:
+            s = names[Condition("agent", straight).key]
+            t_s = comps[f"{a} vs {s}"]["ttd"]
+            text += f"; {_ci(t_s)} s vs the straight-line control {s}, p = {_p(t_s['p_wilcoxon'])}"
+        ttd = {"verdict": ttd_v, "text": text + ")"}
+        w_full = comps[f"{a} vs {full}"]["entropy"]["window"]
+        w_red = comps[f"{pb} vs {red}"]["entropy"]["window"]
+        ent_v = _verdict([w_full, w_red], "yes", "lower, but not significantly")
+        text = (f"entropy over steps {WINDOW[0]}-{WINDOW[1]} is lower in {a} than in {full}"
+                f" (n-agent model) and in {pb} than in {red} ((n-1)-agent model): {ent_v}")
+        if w_full and w_red:
+            text += (f" (differences {_ci(w_full, 3)} nats, p = {_p(w_full['p_wilcoxon'])};"
+                     f" {_ci(w_red, 3)} nats, p = {_p(w_red['p_wilcoxon'])}")
+            if straight is not None and p != straight:
+                s = names[Condition("agent", straight).key]
+                sp = names[Condition("playback", straight).key]
+                ws = comps[f"{a} vs {s}"]["entropy"]["window"]
+                wsp = comps[f"{pb} vs {sp}"]["entropy"]["window"]
+                text += (f"; against the straight-line control {_ci(ws, 3)} nats, p ="
+                         f" {_p(ws['p_wilcoxon'])}, playbacks {_ci(wsp, 3)}, p ="
+                         f" {_p(wsp['p_wilcoxon'])}")
+            text += ")"
+        out[p.label] = {"ttd": ttd, "entropy": {"verdict": ent_v, "text": text}}
+    return out
+
+
+def build_report(cells: Mapping[str, Mapping[int, Mapping[str, Any]]],
+                 config: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> dict[str, Any]:
+    """report.json's content: ``config``, ``models``, ``cells[arrival][n]`` (``_samples``
+    dropped), with each cell's ``claims``."""
+    out: dict[str, Any] = {}
+    for arrival, by_n in cells.items():
+        out[arrival] = {}
+        for n, cell in sorted(by_n.items()):
+            entry = {k: v for k, v in cell.items() if not k.startswith("_")}
+            entry["claims"] = cell_claims(cell, planners)
+            out[arrival][str(n)] = entry
+    return jsonable({"config": {**config, "definitions": DEFINITIONS},
+                     "models": config.get("model_files", {}), "cells": out})
 
 
 _METRIC_COLUMNS = (
-    ("success_rate", "success", 2), ("timeouts", "timeouts", 0),
-    ("rr_collision_rate", "r-r coll.", 2), ("wall_collision_rate", "wall coll.", 2),
-    ("path_length_mean", "path [m]", 2), ("path_irregularity_mean", "irreg. [rad/m]", 2),
-    ("min_distance_mean", "min dist [m]", 2), ("time_within_0.45_mean", "<0.45 m [s]", 2),
-    ("time_within_1.2_mean", "<1.2 m [s]", 2), ("jerk_mean", "jerk [m²/s⁶]", 1),
+    ("success_rate", "success", 2), ("rr_collision_rate", "r-r coll.", 2),
+    ("wall_collision_rate", "wall coll.", 2), ("path_ratio_mean", "path ratio", 3),
+    ("spl_mean", "SPL", 3), ("min_distance_mean", "min dist [m]", 2),
+    ("time_intimate_mean", "intimate [s]", 2), ("time_personal_mean", "personal [s]", 2),
+    ("min_ttc_mean", "min TTC [s]", 2), ("ttc_below_1s", "TTC<1 s", 2),
+    ("path_irregularity_mean", "irreg. [rad/m]", 2), ("jerk_mean", "jerk [m²/s⁶]", 1),
 )
-
-
-def render_markdown(report: Mapping[str, Any], figures: Mapping[str, str]) -> str:
-    """report.md: per n a TTD table, a metrics table, the tests and the claims in words."""
-    cfg = report["config"]
-    lines = [
-        "# SCN evaluation study (paper section VII)",
-        "",
-        f"Arena **{cfg['arena']}**, agents {cfg['agents']}, {cfg['scenarios']} scenarios each,"
-        f" seed {cfg['seed']}, time limit {cfg['max_steps']} steps of {cfg['dt']} s,"
-        f" robot {cfg['robot']}. Measured: the social-force agents #2..#n (agent #1 runs SCN in"
-        " 1SCNv(n-1)SF). TTD statistics are over the agents that arrived; the others are"
-        " counted as not arrived.",
-        "",
-    ]
-    for n, block in report["agents"].items():
-        exps, tests = block["experiments"], block["tests"]
-        lines += [f"## n = {n}", "", "### Claims", ""]
-        lines += [f"- {block['claims']['ttd']['text']}", f"- {block['claims']['entropy']['text']}",
-                  ""]
-        lines += ["### Time to destination (agents #2..#n) and entropy", "",
-                  "| experiment | arrived | not arrived | TTD mean [s] | p25 | p75 |"
-                  " mean entropy [nats] |", "|---|---|---|---|---|---|---|"]
-        for name, e in exps.items():
-            lines.append(
-                f"| {name} | {e['arrived']} | {e['not_arrived']} | {_fmt(e['ttd_mean'])} |"
-                f" {_fmt(e['ttd_p25'])} | {_fmt(e['ttd_p75'])} | {_fmt(e['entropy_mean'], 3)} |"
-            )
-        lines += ["", "### Tests", "", "| test | mean a [s] | mean b [s] | t | p (Student) |"
-                  " n_a | n_b | paired p | Wilcoxon p | pairs |", "|---|---|---|---|---|---|---|"
-                  "---|---|---|"]
-        for key, t in tests.items():
-            if key.startswith("entropy_"):
-                continue
-            lines.append(
-                f"| {key} | {_fmt(t['mean_a'])} | {_fmt(t['mean_b'])} | {_fmt(t['t'])} |"
-                f" {_p(t['p'])} | {t['n_a']} | {t['n_b']} | {_p(t['paired_p'])} |"
-                f" {_p(t['wilcoxon_p'])} | {t['n_pairs']} |"
-            )
-        lines += [""]
-        for key, t in tests.items():
-            if key.startswith("entropy_"):
-                sig = t["significant_lower_steps"]
-                lines.append(f"- {key}: significantly lower (p < {t['alpha']}) at"
-                             f" {len(sig)} steps{': ' + _steps(sig) if sig else ''};"
-                             f" significantly different at {len(t['significant_steps'])}")
-        lines += ["", "### Social-navigation metrics (mean over agents #2..#n and scenarios)", "",
-                  "| experiment | " + " | ".join(c[1] for c in _METRIC_COLUMNS) + " |",
-                  "|---|" + "---|" * len(_METRIC_COLUMNS)]
-        for name, e in exps.items():
-            m = e["metrics"]
-            lines.append(f"| {name} | " + " | ".join(_fmt(m[k], d) if d else _fmt(m[k])
-                                                     for k, _, d in _METRIC_COLUMNS) + " |")
-        agent1 = [(name, e["agent1"]) for name, e in exps.items() if "agent1" in e]
-        if agent1:
-            lines += ["", "Agent #1 itself (excluded above): " + "; ".join(
-                f"{name} ({a['policy']}): TTD {_fmt(a['ttd_mean'])} s, arrived {a['arrived']},"
-                f" not arrived {a['not_arrived']}" for name, a in agent1) + "."]
-        if f"fig10_n{n}" in figures:
-            lines += ["", f"![entropy profiles, n = {n}]({figures[f'fig10_n{n}']})"]
-        lines += [""]
-    if "fig9" in figures:
-        lines += ["## Figures", "", f"![time to destination]({figures['fig9']})", ""]
-    return "\n".join(lines)
 
 
 def _steps(steps: list[int]) -> str:
@@ -206,6 +163,93 @@ def _steps(steps: list[int]) -> str:
             out.append(f"{start}" if start == s else f"{start}-{s}")
             start = None
     return ", ".join(out)
+
+
+def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
+                   figures: Mapping[str, str]) -> list[str]:
+    exps, comps = cell["experiments"], cell["comparisons"]
+    lines = [f"## arrival rule `{arrival}`, n = {n} ({cell['scenarios']} scenarios)", "",
+             "### Claims", ""]
+    for label, claims in cell["claims"].items():
+        lines += [f"- **{label}**: {claims['ttd']['text']}",
+                  f"- **{label}**: {claims['entropy']['text']}"]
+    lines += ["", "### Time to destination and entropy (agents #2..#n)", "",
+              "| experiment | arrived | not arrived | TTD mean [s] | p25 | p75 | entropy"
+              f" {WINDOW[0]}-{WINDOW[1]} [nats] | model |", "|---|---|---|---|---|---|---|---|"]
+    for name, e in exps.items():
+        w = [v for v in e["entropy_window_mean"] if v is not None]
+        wm = sum(w) / len(w) if w else None
+        lines.append(f"| {name} | {e['arrived']} | {e['not_arrived']} | {_fmt(e['ttd_mean'])} |"
+                     f" {_fmt(e['ttd_p25'])} | {_fmt(e['ttd_p75'])} | {_fmt(wm, 3)} |"
+                     f" {e['evaluation_model']} |")
+    lines += ["", "### TTD tests (per-scenario means, paired)", "",
+              "| a vs b | mean diff [s] [95 % CI] | rel. | Wilcoxon p | paired t p | Welch p |"
+              " paper's Student p (agents) | pairs |", "|---|---|---|---|---|---|---|---|"]
+    for key, c in comps.items():
+        t = c.get("ttd")
+        if t:
+            lines.append(f"| {key} | {_ci(t)} | {_fmt(t['relative_diff'], 3)} |"
+                         f" {_p(t['p_wilcoxon'])} | {_p(t['p_ttest_rel'])} | {_p(t['p_welch'])} |"
+                         f" {_p(t['p_student_agents'])} | {t['n_pairs']} |")
+    lines += ["", f"### Entropy tests (window {WINDOW[0]}-{WINDOW[1]}; per step with"
+              " Benjamini-Hochberg correction)", "",
+              "| a vs b | kind | window diff [nats] [95 % CI] | Wilcoxon p | paired t p |"
+              " Welch p | steps significantly lower (BH) |", "|---|---|---|---|---|---|---|"]
+    for key, c in comps.items():
+        e = c.get("entropy")
+        if not e:
+            continue
+        w = e["window"] or {}
+        low = e["significant_lower_steps"]
+        lines.append(f"| {key} | {c['kind']} | {_ci(w, 3) if w else '-'} |"
+                     f" {_p(w.get('p_wilcoxon'))} | {_p(w.get('p_ttest_rel'))} |"
+                     f" {_p(w.get('p_welch'))} | {len(low)}{': ' + _steps(low) if low else ''}"
+                     f" (different: {len(e['significant_steps'])}) |")
+    lines += ["", "### Social-navigation metrics (mean over agents #2..#n and scenarios)", "",
+              "| experiment | " + " | ".join(c[1] for c in _METRIC_COLUMNS) + " |",
+              "|---|" + "---|" * len(_METRIC_COLUMNS)]
+    for name, e in exps.items():
+        m = e["metrics"]
+        lines.append(f"| {name} | " + " | ".join(_fmt(m[k], d) for k, _, d in _METRIC_COLUMNS)
+                     + " |")
+    agent1 = [(name, e["agent1"]) for name, e in exps.items() if "agent1" in e]
+    if agent1:
+        lines += ["", "Agent #1 itself (excluded above): " + "; ".join(
+            f"{name} ({a['policy']}): TTD {_fmt(a['ttd_mean'])} s, arrived {a['arrived']},"
+            f" not arrived {a['not_arrived']}" for name, a in agent1) + "."]
+    for key in (f"fig10_n{n}_{arrival}", f"lambda_n{n}_{arrival}"):
+        if key in figures:
+            lines += ["", f"![{key}]({figures[key]})"]
+    return lines + [""]
+
+
+def render_markdown(report: Mapping[str, Any], figures: Mapping[str, str]) -> str:
+    """report.md: models, definitions, and per cell the claims, tables and figures."""
+    cfg = report["config"]
+    planners = ", ".join(p["label"] for p in cfg["planners"])
+    lines = [
+        "# Evaluation study (paper section VII) with a straight-line control",
+        "",
+        f"Arena **{cfg['arena']}**, agents {cfg['agents']}, {cfg['scenarios']} scenarios each,"
+        f" seed {cfg['seed']}, time limit {cfg['max_steps']} steps of {cfg['dt']} s, robot"
+        f" {cfg['robot']}, crowd `{cfg['crowd']}`, scenario variation"
+        f" `{cfg.get('variation', 'none')}`, planners under test: {planners}; arrival"
+        f" rules: {', '.join(cfg['arrivals'])}.",
+        "",
+        "Models used:",
+        "",
+    ]
+    lines += [f"- `{k}`: `{v['file']}`, sha256 `{v['sha256']}`"
+              for k, v in report["models"].items()]
+    lines += ["", "Definitions:", ""]
+    lines += [f"- {k}: {v}" for k, v in cfg["definitions"].items()]
+    lines += [""]
+    for arrival, by_n in report["cells"].items():
+        if f"fig9_{arrival}" in figures:
+            lines += [f"![time to destination, {arrival}]({figures[f'fig9_{arrival}']})", ""]
+        for n, cell in by_n.items():
+            lines += _cell_markdown(arrival, n, cell, figures)
+    return "\n".join(lines)
 
 
 def write_report(out: Path, report: Mapping[str, Any], figures: Mapping[str, str]) -> None:

@@ -1,11 +1,11 @@
-"""Simulating the study: one task per (n, scenario), parallel, resumable.
+"""Simulating the study: one task per (arrival rule, n, scenario), parallel, resumable.
 
-Each task simulates the three physical experiments of one scenario (``full``: all social force;
-``scn``: agent 0 runs SCN; ``reduced``: agent 0 removed, all social force; see
-:mod:`scn_mujoco.study.experiments`) and writes them to ``DIR/runs/n{n}/scenario_{s:03d}.npz``
-atomically (temporary file, then rename), so a file that exists is complete. The playback
-experiment is derived from the ``scn`` trajectories when the report is made. A rerun skips tasks
-whose file exists.
+Each task simulates the physical conditions of one scenario under one arrival rule (``full``:
+every agent runs the crowd policy; ``reduced``: agent #1 removed; ``agent:P`` for each planner
+under test P: agent #1 runs P; see :mod:`scn_mujoco.study.experiments`) and writes them to
+``DIR/runs/{arrival}/n{n}/scenario_{s:03d}.npz`` atomically (temporary file, then rename), so a
+file that exists is complete. The playback conditions are derived from the ``agent:P``
+trajectories when the report is made. A rerun skips tasks whose file exists.
 
 Workers are fresh ``spawn`` interpreters (no MuJoCo/OpenGL state inherited through fork) with
 ``torch.set_num_threads(1)``; the in-process path (one worker) uses one torch thread too, so a
@@ -30,14 +30,14 @@ from tqdm import tqdm
 from scn_mujoco.errors import ScnError
 from scn_mujoco.trajectory import Trajectory, save_npz_atomic
 
-from .experiments import SIMULATED_ROLES, scenario_seed
+from .experiments import Condition, PlannerSpec, conditions, scenario_seed
 
-RESULT_FORMAT_VERSION = 1
+RESULT_FORMAT_VERSION = 2
 
 
 @dataclasses.dataclass(frozen=True)
 class ScenarioTask:
-    """One unit of work: scenario ``index`` of the n-agent scenes.
+    """One unit of work: scenario ``index`` of the n-agent scenes under one arrival rule.
 
     Attributes:
         arena: arena name.
@@ -46,7 +46,11 @@ class ScenarioTask:
         seed: the study seed (the scenario seed is derived from (seed, n, index)).
         max_steps: time limit [control steps].
         robot: robot name of every agent.
-        checkpoint: the SCN model for n agents.
+        arrival: arrival rule, ``leave`` or ``stay``.
+        crowd: the crowd policy (``sf`` or ``orca``).
+        variation: the scenario variation, ``none`` or ``dataset``.
+        planners: the planners under test for agent #1.
+        checkpoint: the SCN model for n agents ("" when no planner is SCN).
         path: the result file.
     """
 
@@ -56,37 +60,75 @@ class ScenarioTask:
     seed: int
     max_steps: int
     robot: str
+    arrival: str
+    crowd: str
+    planners: tuple[PlannerSpec, ...]
     checkpoint: str
     path: str
+    variation: str = "none"
+
+    def conditions(self) -> list[Condition]:
+        return conditions(self.planners)
 
 
-def result_path(out: Path, n: int, index: int) -> Path:
-    """``out/runs/n{n}/scenario_{index:03d}.npz``."""
-    return out / "runs" / f"n{n}" / f"scenario_{index:03d}.npz"
+def result_path(out: Path, n: int, index: int, arrival: str = "leave") -> Path:
+    """``out/runs/{arrival}/n{n}/scenario_{index:03d}.npz``."""
+    return out / "runs" / arrival / f"n{n}" / f"scenario_{index:03d}.npz"
 
 
-def simulate_scenario(task: ScenarioTask) -> dict[str, Trajectory]:
-    """Simulate the ``full``, ``scn`` and ``reduced`` experiments of one scenario.
+def _run(task: ScenarioTask, scenario: Any, names: list[str],
+         planner: PlannerSpec | None = None) -> Trajectory:
+    """One episode of ``scenario`` with these policy names, through ``build_episode``."""
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import build_episode
+    from scn_mujoco.scenarios import Variation
+
+    m = scenario.n_agents
+    options = {planner.name: planner.options()} if planner and planner.options() else {}
+    cfg = RunConfig(arena=task.arena, n_agents=m, policies=tuple(names),
+                    robots=(task.robot,) * m, seed=int(scenario.seed),
+                    variation=Variation.none(), max_steps=task.max_steps,
+                    checkpoint=task.checkpoint or None, arrival=task.arrival, options=options)
+    return build_episode(cfg, scenario=scenario, reuse_world=True).run()
+
+
+def study_scenario(arena: str, n: int, seed: int, variation: str = "none") -> Any:
+    """The study's scenario of seed ``seed``: with variation ``none`` the paper's set-up (starts
+    uniform on the start curve, destinations opposite, the paper's social-force parameters),
+    with ``dataset`` the training datasets' spreads."""
+    from scn_mujoco.arenas import make_arena
+    from scn_mujoco.scenarios import Variation, scenario_from_seed
+
+    var = Variation.none() if variation == "none" else Variation()
+    return scenario_from_seed(make_arena(arena), n, seed, variation=var)
+
+
+def simulate_scenario(task: ScenarioTask) -> tuple[dict[str, Trajectory], dict[str, float]]:
+    """Simulate every physical condition of one scenario.
 
     Returns:
-        role -> Trajectory (the ``reduced`` one has n - 1 agents).
+        condition key -> Trajectory (``reduced`` has n - 1 agents), and condition key -> wall
+        time of its simulation [s].
     """
-    from scn_mujoco.config import RunConfig
-    from scn_mujoco.episode import build_episode, make_scenario
-
-    n = task.n
-    full = RunConfig(arena=task.arena, n_agents=n, policies=("sf",), robots=(task.robot,) * n,
-                     seed=scenario_seed(task.seed, n, task.index), max_steps=task.max_steps,
-                     checkpoint=task.checkpoint)
-    scenario = make_scenario(full)
+    scenario = study_scenario(task.arena, task.n, scenario_seed(task.seed, task.n, task.index),
+                              task.variation)
+    crowd = task.crowd
     out: dict[str, Trajectory] = {}
-    out["full"] = build_episode(full, scenario=scenario, reuse_world=True).run()
-    scn = full.replace(policies=("scn",) + ("sf",) * (n - 1))
-    out["scn"] = build_episode(scn, scenario=scenario, reuse_world=True).run()
-    reduced = full.replace(n_agents=n - 1, robots=(task.robot,) * (n - 1))
-    out["reduced"] = build_episode(reduced, scenario=scenario.without(0),
-                                   reuse_world=True).run()
-    return out
+    walls: dict[str, float] = {}
+    for cond in task.conditions():
+        if not cond.simulated:
+            continue
+        t0 = time.perf_counter()
+        if cond.role == "full":
+            out[cond.key] = _run(task, scenario, [crowd] * task.n)
+        elif cond.role == "reduced":
+            out[cond.key] = _run(task, scenario.without(0), [crowd] * (task.n - 1))
+        else:
+            assert cond.planner is not None
+            out[cond.key] = _run(task, scenario, [cond.planner.name] + [crowd] * (task.n - 1),
+                                 cond.planner)
+        walls[cond.key] = time.perf_counter() - t0
+    return out, walls
 
 
 def run_task(task: ScenarioTask) -> tuple[ScenarioTask, float]:
@@ -97,9 +139,9 @@ def run_task(task: ScenarioTask) -> tuple[ScenarioTask, float]:
     """
     t0 = time.perf_counter()
     try:
-        trajs = simulate_scenario(task)
+        trajs, walls = simulate_scenario(task)
     except ScnError as exc:
-        message = f"n={task.n} scenario {task.index}: {exc}"
+        message = f"{task.arrival} n={task.n} scenario {task.index}: {exc}"
         try:
             wrapped = type(exc)(message)
         except TypeError:  # a subclass with another constructor
@@ -107,6 +149,7 @@ def run_task(task: ScenarioTask) -> tuple[ScenarioTask, float]:
         raise wrapped from None
     arrays: dict[str, Any] = {
         "format_version": np.int64(RESULT_FORMAT_VERSION),
+        "arrival": np.array(task.arrival),
         "n": np.int64(task.n),
         "scenario": np.int64(task.index),
         "scenario_seed": np.int64(scenario_seed(task.seed, task.n, task.index)),
@@ -114,6 +157,7 @@ def run_task(task: ScenarioTask) -> tuple[ScenarioTask, float]:
     for role, traj in trajs.items():
         for key, value in traj.to_arrays().items():
             arrays[f"{role}.{key}"] = value
+        arrays[f"wall_time_s.{role}"] = np.float64(walls[role])
     wall = time.perf_counter() - t0
     arrays["wall_time_s"] = np.float64(wall)
     save_npz_atomic(task.path, arrays)
@@ -140,26 +184,35 @@ def _write_bytes_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def load_result(path: Path) -> dict[str, Trajectory]:
-    """The simulated trajectories of one result file plus the derived ``playback``.
+def load_result(path: Path, planners: tuple[PlannerSpec, ...]) -> dict[str, Trajectory]:
+    """The simulated trajectories of one result file plus the derived playbacks.
+
+    Args:
+        path: the result file.
+        planners: the study's planners under test.
 
     Returns:
-        role -> Trajectory for all four roles (``playback`` = ``scn.without(0)``).
+        condition key -> Trajectory for every condition (``playback:P`` =
+        ``agent:P`` without agent #1).
 
     Raises:
         ScnError: unreadable or incomplete file (delete it and rerun to redo the scenario).
     """
+    conds = conditions(planners)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         if int(arrays["format_version"]) != RESULT_FORMAT_VERSION:
             raise ValueError(f"format version {int(arrays['format_version'])}")
-        out = {role: Trajectory.from_arrays(arrays, f"{role}.") for role in SIMULATED_ROLES}
+        out = {c.key: Trajectory.from_arrays(arrays, f"{c.key}.") for c in conds if c.simulated}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ScnError(
             f"cannot read study result {path} ({exc}); delete it and rerun to redo it"
         ) from None
-    out["playback"] = out["scn"].without(0)
+    for c in conds:
+        if not c.simulated:
+            assert c.planner is not None
+            out[c.key] = out[Condition("agent", c.planner).key].without(0)
     return out
 
 
@@ -179,20 +232,30 @@ def _results(tasks: list[ScenarioTask], workers: int, backend: Any = None
                 _write_bytes_atomic(Path(task.path), data)
                 yield task, wall
         return
-    if workers <= 1 or len(tasks) <= 1:
+    yield from parallel_map(run_task, tasks, workers)
+
+
+def parallel_map(fn: Any, items: list[Any], workers: int, *, ordered: bool = False
+                 ) -> Iterator[Any]:
+    """``fn`` over ``items`` in ``workers`` spawn processes (in this process for 1), one torch
+    thread each; results in completion order, or in item order with ``ordered``."""
+    if workers <= 1 or len(items) <= 1:
         import torch
 
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            for task in tasks:
-                yield run_task(task)
+            for item in items:
+                yield fn(item)
         finally:
             torch.set_num_threads(threads)
         return
     ctx = mp.get_context("spawn")
-    with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
-        yield from pool.imap_unordered(run_task, tasks)
+    with ctx.Pool(min(workers, len(items)), initializer=_init_worker) as pool:
+        if ordered:
+            yield from pool.imap(fn, items)
+        else:
+            yield from pool.imap_unordered(fn, items)
 
 
 def run_tasks(tasks: list[ScenarioTask], workers: int, *, progress: bool = True,

@@ -1,16 +1,35 @@
-"""Statistics of the study: time-to-destination summaries, t-tests, aggregated metrics.
+"""Statistics of the study, with the scenario as the unit.
 
-Samples are the social-force agents #2..#n (see :mod:`scn_mujoco.study.experiments`):
+Every comparison is between two conditions run on the same S scenarios (rows aligned by
+scenario index). The samples are per-scenario means over the measured agents #2..#n:
 
-* TTD summary: mean and 25th/75th percentiles [s] over the agents that arrived; the agents that
-  never arrived within the time limit are counted (``not_arrived``), not folded into the TTD.
-* Agent-level test (the paper's): Student's t-test (``scipy.stats.ttest_ind``, equal variances)
-  on the arrived agents' TTDs of two experiments; Welch's p is given too.
-* Paired tests over shared scenarios: the per-scenario mean TTD of agents #2..#n, over the
-  scenarios in which all of them arrived in both experiments; ``scipy.stats.ttest_rel`` and
-  ``scipy.stats.wilcoxon`` (None when undefined: fewer than 2 pairs, all differences zero).
-* Entropy per time step: Student's t-test between the (scenario, agent) entropy samples of two
-  experiments at each step T with at least 2 samples on each side (None elsewhere).
+* **TTD**: the mean time to destination of agents #2..#n of a scenario [s]; a scenario in
+  which one of them did not arrive has no mean (NaN) and is left out of the tests that need it
+  (the non-arrivals are counted).
+* **Entropy**: the mean over agents #2..#n of the entropy at control step T [nats] (with the
+  arrival rule of :mod:`scn_mujoco.study.entropy`: 0 from an agent's arrival on, so every
+  scenario has a value at every step from T_p - 1 on).
+
+Tests (``scipy.stats``), for per-scenario samples a and b:
+
+* ``p_wilcoxon``: Wilcoxon signed-rank test of the paired differences (``wilcoxon(a, b)``,
+  zero differences dropped; the **primary** test of every claim);
+* ``p_ttest_rel``: paired t-test (``ttest_rel(a, b)``);
+* ``p_welch``: Welch's unequal-variance t-test on the two sets of per-scenario means
+  (``ttest_ind(a, b, equal_var=False)``), which ignores the pairing;
+* the paper's test for TTD, kept for comparison only: Student's t-test on the agent-level TTDs
+  (``ttest_ind``, the agents of a scenario treated as independent), ``p_student_agents``.
+
+Effect sizes: the mean paired difference a - b with a 95 % percentile bootstrap confidence
+interval (9,999 resamples of the scenarios, fixed generator seed :data:`BOOTSTRAP_SEED`), and
+Cohen's d_z (mean difference over its standard deviation).
+
+Per-step entropy tests run at every step of :data:`PER_STEP_RANGE` (inclusive; cut at the time
+axis' end); the p-values of each test are corrected for multiple comparisons with the
+**Benjamini-Hochberg** procedure (``scipy.stats.false_discovery_control(p, method="bh")``) over
+the steps at which that test is defined (a step where all differences are zero has none). A
+step is significant when the BH-corrected Wilcoxon p is below :data:`ALPHA`. The pre-registered
+test is one test of the mean entropy over the paper's window :data:`WINDOW` = steps 25-31.
 """
 
 from __future__ import annotations
@@ -22,6 +41,13 @@ import numpy as np
 from scipy import stats as sps
 
 ALPHA = 0.05
+#: Steps T (inclusive) of the per-step entropy tests.
+PER_STEP_RANGE = (3, 60)
+#: The paper's window of the entropy claim (steps, inclusive).
+WINDOW = (25, 31)
+BOOTSTRAP_SEED = 20170924
+BOOTSTRAP_RESAMPLES = 9999
+CORRECTION = "Benjamini-Hochberg (scipy.stats.false_discovery_control, method='bh')"
 
 
 def _finite(x: float) -> float | None:
@@ -29,8 +55,14 @@ def _finite(x: float) -> float | None:
     return x if np.isfinite(x) else None
 
 
+def _quiet(fn: Any, *args: Any, **kwargs: Any) -> Any:
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        return fn(*args, **kwargs)
+
+
 def ttd_summary(ttd: np.ndarray) -> dict[str, Any]:
-    """Summary of TTDs [s] of shape (S, A) (NaN = did not arrive).
+    """Summary of agent-level TTDs [s] of shape (S, A) (NaN = did not arrive).
 
     Returns:
         ``ttd_mean``, ``ttd_p25``, ``ttd_p75``, ``ttd_median``, ``ttd_std`` [s] over the arrived
@@ -52,88 +84,165 @@ def ttd_summary(ttd: np.ndarray) -> dict[str, Any]:
     return out
 
 
-def _quiet(fn: Any, *args: Any, **kwargs: Any) -> Any:
-    with warnings.catch_warnings(), np.errstate(all="ignore"):
-        warnings.simplefilter("ignore")
-        return fn(*args, **kwargs)
+def scenario_means(per_agent: np.ndarray) -> np.ndarray:
+    """Per-scenario mean over agents, (S, A) -> (S,); NaN where any agent's value is NaN."""
+    x = np.asarray(per_agent, dtype=float)
+    return x.mean(axis=1)
 
 
-def ttd_tests(ttd_a: np.ndarray, ttd_b: np.ndarray) -> dict[str, Any]:
-    """Agent-level and paired tests of experiment a against b.
+def bootstrap_ci(diff: np.ndarray) -> list[float] | None:
+    """95 % percentile bootstrap interval of the mean of ``diff`` (None for < 2 values)."""
+    d = np.asarray(diff, dtype=float)
+    if d.size < 2:
+        return None
+    if np.all(d == d[0]):
+        return [float(d[0]), float(d[0])]
+    res = _quiet(sps.bootstrap, (d,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES,
+                 confidence_level=0.95, method="percentile",
+                 rng=np.random.default_rng(BOOTSTRAP_SEED))
+    lo, hi = res.confidence_interval
+    return [float(lo), float(hi)]
+
+
+def _wilcoxon(a: np.ndarray, b: np.ndarray) -> float | None:
+    if a.size < 1 or not np.any(a != b):
+        return None
+    try:
+        return _finite(_quiet(sps.wilcoxon, a, b).pvalue)
+    except ValueError:
+        return None
+
+
+def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[str, Any]:
+    """Tests of per-scenario samples a against b (rows aligned, NaN = no sample).
 
     Args:
-        ttd_a, ttd_b: (S, A) TTDs [s] of the same S scenarios (rows aligned), NaN = no arrival.
+        a, b: (S,) per-scenario means of the two conditions.
+        effect: also compute the bootstrap interval (slower).
 
     Returns:
-        ``t``, ``p`` (Student), ``p_welch``, ``n_a``, ``n_b`` (arrived agents), ``mean_a``,
-        ``mean_b`` [s], ``paired_t``, ``paired_p`` (ttest_rel), ``wilcoxon_p``, ``n_pairs``
-        (scenarios), ``paired_mean_diff`` [s] (a - b).
+        ``n_pairs`` (scenarios with both), ``mean_a``, ``mean_b`` (over the pairs),
+        ``mean_diff`` (a - b), ``ci95`` ([low, high] of the mean difference), ``d_z``,
+        ``p_wilcoxon``, ``p_ttest_rel``, ``t_rel``, ``n_a``, ``n_b`` (scenarios with a sample
+        on each side), ``p_welch``, ``t_welch``; None where undefined.
     """
-    a = np.asarray(ttd_a, dtype=float)
-    b = np.asarray(ttd_b, dtype=float)
-    xa, xb = a[np.isfinite(a)], b[np.isfinite(b)]
-    out: dict[str, Any] = {"n_a": int(xa.size), "n_b": int(xb.size),
-                           "mean_a": _finite(xa.mean()) if xa.size else None,
-                           "mean_b": _finite(xb.mean()) if xb.size else None,
-                           "t": None, "p": None, "p_welch": None}
-    if xa.size >= 2 and xb.size >= 2:
-        res = _quiet(sps.ttest_ind, xa, xb)
-        out["t"], out["p"] = _finite(res.statistic), _finite(res.pvalue)
-        out["p_welch"] = _finite(_quiet(sps.ttest_ind, xa, xb, equal_var=False).pvalue)
-    both = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
-    ma, mb = a[both].mean(axis=1), b[both].mean(axis=1)
-    out.update(n_pairs=int(both.sum()), paired_t=None, paired_p=None, wilcoxon_p=None,
-               paired_mean_diff=_finite((ma - mb).mean()) if both.any() else None)
-    if both.sum() >= 2:
-        res = _quiet(sps.ttest_rel, ma, mb)
-        out["paired_t"], out["paired_p"] = _finite(res.statistic), _finite(res.pvalue)
-        if np.any(ma != mb):
-            try:
-                out["wilcoxon_p"] = _finite(_quiet(sps.wilcoxon, ma, mb).pvalue)
-            except ValueError:
-                out["wilcoxon_p"] = None
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    both = np.isfinite(a) & np.isfinite(b)
+    xa, xb = a[both], b[both]
+    d = xa - xb
+    out: dict[str, Any] = {
+        "n_pairs": int(both.sum()),
+        "mean_a": _finite(xa.mean()) if xa.size else None,
+        "mean_b": _finite(xb.mean()) if xb.size else None,
+        "mean_diff": _finite(d.mean()) if d.size else None,
+        "ci95": bootstrap_ci(d) if effect else None,
+        "d_z": None, "p_wilcoxon": _wilcoxon(xa, xb), "p_ttest_rel": None, "t_rel": None,
+    }
+    if d.size >= 2 and d.std(ddof=1) > 0:
+        out["d_z"] = float(d.mean() / d.std(ddof=1))
+        res = _quiet(sps.ttest_rel, xa, xb)
+        out["p_ttest_rel"], out["t_rel"] = _finite(res.pvalue), _finite(res.statistic)
+    ua, ub = a[np.isfinite(a)], b[np.isfinite(b)]
+    out.update(n_a=int(ua.size), n_b=int(ub.size), p_welch=None, t_welch=None)
+    if ua.size >= 2 and ub.size >= 2 and (ua.std() > 0 or ub.std() > 0):
+        res = _quiet(sps.ttest_ind, ua, ub, equal_var=False)
+        out["p_welch"], out["t_welch"] = _finite(res.pvalue), _finite(res.statistic)
     return out
 
 
-def per_step_tests(samples_a: np.ndarray, samples_b: np.ndarray) -> dict[str, Any]:
-    """Student's t-test of two experiments' entropy samples at every time step.
+def ttd_comparison(ttd_a: np.ndarray, ttd_b: np.ndarray) -> dict[str, Any]:
+    """TTD of condition a against b: scenario-level tests plus the paper's agent-level test.
 
     Args:
-        samples_a, samples_b: (N_a, T_a), (N_b, T_b) entropies [nats], NaN = no window.
+        ttd_a, ttd_b: (S, A) agent TTDs [s] of the same scenarios, NaN = did not arrive.
 
     Returns:
-        ``p_per_step``, ``t_per_step`` (length max(T_a, T_b), None where a side has < 2
-        samples or the test is undefined), ``significant_steps`` (p < 0.05),
-        ``significant_lower_steps`` (p < 0.05 and a's mean below b's), ``alpha``.
+        :func:`paired_tests` of the per-scenario means, plus ``relative_diff`` (mean_diff /
+        mean_b), ``p_student_agents`` and ``t_student_agents`` (Student's t on all arrived
+        agents, the paper's test) and ``agents_a``, ``agents_b`` (arrived agents).
     """
-    t_len = max(samples_a.shape[1], samples_b.shape[1])
-    p_list: list[float | None] = []
-    t_list: list[float | None] = []
-    sig, lower = [], []
-    for T in range(t_len):
-        xa = samples_a[:, T] if T < samples_a.shape[1] else np.empty(0)
-        xb = samples_b[:, T] if T < samples_b.shape[1] else np.empty(0)
-        xa, xb = xa[np.isfinite(xa)], xb[np.isfinite(xb)]
-        if xa.size < 2 or xb.size < 2:
-            p_list.append(None)
-            t_list.append(None)
-            continue
+    a = np.asarray(ttd_a, dtype=float)
+    b = np.asarray(ttd_b, dtype=float)
+    out = paired_tests(scenario_means(a), scenario_means(b))
+    mb, md = out["mean_b"], out["mean_diff"]
+    out["relative_diff"] = md / mb if md is not None and mb else None
+    xa, xb = a[np.isfinite(a)], b[np.isfinite(b)]
+    out.update(agents_a=int(xa.size), agents_b=int(xb.size), p_student_agents=None,
+               t_student_agents=None)
+    if xa.size >= 2 and xb.size >= 2:
         res = _quiet(sps.ttest_ind, xa, xb)
-        p, t = _finite(res.pvalue), _finite(res.statistic)
-        p_list.append(p)
-        t_list.append(t)
-        if p is not None and p < ALPHA:
-            sig.append(T)
-            if xa.mean() < xb.mean():
-                lower.append(T)
-    return {"p_per_step": p_list, "t_per_step": t_list, "significant_steps": sig,
-            "significant_lower_steps": lower, "alpha": ALPHA}
+        out["p_student_agents"] = _finite(res.pvalue)
+        out["t_student_agents"] = _finite(res.statistic)
+    return out
+
+
+def bh(pvalues: list[float | None]) -> list[float | None]:
+    """Benjamini-Hochberg adjusted p-values over the defined entries (None stays None)."""
+    idx = [i for i, p in enumerate(pvalues) if p is not None]
+    out: list[float | None] = [None] * len(pvalues)
+    if idx:
+        adj = sps.false_discovery_control(np.array([pvalues[i] for i in idx]), method="bh")
+        for i, q in zip(idx, adj, strict=True):
+            out[i] = float(q)
+    return out
+
+
+def window_mean(per_scenario: np.ndarray, window: tuple[int, int] = WINDOW) -> np.ndarray:
+    """Mean over steps ``window`` (inclusive) of (S, t_max) per-scenario entropies -> (S,)."""
+    lo, hi = window
+    x = np.asarray(per_scenario, dtype=float)
+    if x.shape[1] <= hi:
+        return np.full(x.shape[0], np.nan)
+    return x[:, lo: hi + 1].mean(axis=1)
+
+
+def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray) -> dict[str, Any]:
+    """Per-step and window tests of per-scenario entropies of condition a against b.
+
+    Args:
+        ent_a, ent_b: (S, t_max) per-scenario mean entropies [nats] (NaN = no sample).
+
+    Returns:
+        ``steps`` (tested steps), per step ``mean_a``, ``mean_b``, ``p_wilcoxon``,
+        ``p_ttest_rel``, ``p_welch`` (raw) and ``p_wilcoxon_bh``, ``p_ttest_rel_bh``,
+        ``p_welch_bh`` (corrected, see the module docstring); ``significant_steps`` (BH-corrected
+        Wilcoxon p < alpha), ``significant_lower_steps`` (of those, a below b),
+        ``window`` (:func:`paired_tests` of the mean over :data:`WINDOW`, or None when the time
+        axis is shorter), ``correction``, ``alpha``.
+    """
+    a = np.asarray(ent_a, dtype=float)
+    b = np.asarray(ent_b, dtype=float)
+    t_len = min(a.shape[1], b.shape[1])
+    steps = list(range(PER_STEP_RANGE[0], min(PER_STEP_RANGE[1], t_len - 1) + 1))
+    per: dict[str, list[Any]] = {k: [] for k in ("mean_a", "mean_b", "p_wilcoxon",
+                                                  "p_ttest_rel", "p_welch")}
+    for T in steps:
+        r = paired_tests(a[:, T], b[:, T], effect=False)
+        for k in per:
+            per[k].append(r[k])
+    for k in ("p_wilcoxon", "p_ttest_rel", "p_welch"):
+        per[f"{k}_bh"] = bh(per[k])
+    sig = [T for T, q in zip(steps, per["p_wilcoxon_bh"], strict=True)
+           if q is not None and q < ALPHA]
+    lower = [T for T in sig
+             if per["mean_a"][steps.index(T)] < per["mean_b"][steps.index(T)]]
+    window = None
+    if t_len > WINDOW[1]:
+        window = {"steps": list(WINDOW), **paired_tests(window_mean(a), window_mean(b))}
+    return {"steps": steps, **per, "significant_steps": sig, "significant_lower_steps": lower,
+            "window": window, "correction": CORRECTION, "alpha": ALPHA}
 
 
 def _nanmean(x: np.ndarray) -> float | None:
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
     return float(x.mean()) if x.size else None
+
+
+#: Per-agent metrics averaged over agents and scenarios in :func:`aggregate_metrics`.
+MEAN_METRICS = ("path_length", "path_ratio", "spl", "path_irregularity", "min_distance",
+                "time_intimate", "time_personal", "min_ttc", "jerk")
 
 
 def aggregate_metrics(per_agent: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -146,15 +255,16 @@ def aggregate_metrics(per_agent: dict[str, np.ndarray]) -> dict[str, Any]:
         ``agents``, ``success_rate``, ``timeouts`` (agents that never arrived),
         ``rr_contact_steps_mean`` / ``wall_contact_steps_mean`` (per agent),
         ``rr_collision_rate`` / ``wall_collision_rate`` (fraction of agents with any contact),
-        and the means over agents of ``path_length`` [m], ``path_irregularity`` [rad/m],
-        ``min_distance`` [m] (plus its minimum), ``time_within_0.45`` / ``time_within_1.2`` [s]
-        and ``jerk`` [m^2/s^6].
+        ``min_distance_min`` [m], ``min_ttc_min`` [s], ``ttc_below_1s`` (fraction of agents
+        whose minimum time-to-collision fell below 1 s), and ``{key}_mean`` for every key of
+        :data:`MEAN_METRICS` (over the agents where it is defined).
     """
     arrived = np.asarray(per_agent["arrived"], dtype=bool)
     rr = np.asarray(per_agent["rr_contact_steps"], dtype=float)
     wall = np.asarray(per_agent["wall_contact_steps"], dtype=float)
     md = np.asarray(per_agent["min_distance"], dtype=float)
     md = md[np.isfinite(md)]
+    ttc = np.asarray(per_agent["min_ttc"], dtype=float)
     out: dict[str, Any] = {
         "agents": int(arrived.size),
         "success_rate": float(arrived.mean()) if arrived.size else None,
@@ -164,8 +274,10 @@ def aggregate_metrics(per_agent: dict[str, np.ndarray]) -> dict[str, Any]:
         "wall_contact_steps_mean": _nanmean(wall),
         "wall_collision_rate": float((wall > 0).mean()) if wall.size else None,
         "min_distance_min": float(md.min()) if md.size else None,
+        "min_ttc_min": _finite(np.nanmin(ttc)) if np.isfinite(ttc).any() else None,
+        "ttc_below_1s": float((np.nan_to_num(ttc, nan=np.inf) < 1.0).mean())
+        if ttc.size else None,
     }
-    for key in ("path_length", "path_irregularity", "min_distance", "time_within_0.45",
-                "time_within_1.2", "jerk"):
+    for key in MEAN_METRICS:
         out[f"{key}_mean"] = _nanmean(per_agent[key])
     return out
