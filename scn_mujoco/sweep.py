@@ -24,11 +24,12 @@ The keys of ``[study]`` and ``[grid]`` are the options of ``scn-mujoco evaluate`
 (``max_steps`` is ``--max-steps``; a list value becomes a comma-separated one; ``true``/``false``
 set or leave a flag), so any option evaluate gains (``--planner``, ``--lambda``, ``--arrived``,
 ``--crowd``) can be swept without touching this module; ``out``, ``workers``, ``backend``,
-``ray_address``, ``quiet`` and ``dry_run`` belong to the ``sweep`` command itself. Cells are the product of the
-grid's values in the file's key order; each runs ``evaluate`` into ``OUT/cells/<cell name>``
-(resumable on its own) and is recorded, with its headline figures, in ``OUT/sweep.json``
-(rewritten atomically after every cell). A rerun of the same suite into the same ``OUT`` skips the
-cells recorded as done and resumes the others; another suite is refused.
+``ray_address``, ``quiet`` and ``dry_run`` belong to the ``sweep`` command itself. Cells are
+the product of the grid's values in the file's key order; each runs ``evaluate`` into
+``OUT/cells/<cell name>`` (resumable on its own) and is recorded, with its headline figures,
+in ``OUT/sweep.json`` (rewritten atomically after every cell). A rerun of the same suite into
+the same ``OUT`` skips the cells recorded as done and resumes the others; another suite is
+refused.
 
 Every problem in the file is found before anything runs and reported as one
 :class:`~scn_mujoco.errors.ConfigError` naming the key (``grid.scenarios: ...``).
@@ -319,15 +320,11 @@ def _cells(study: Mapping[str, Any], grid: Mapping[str, tuple[Any, ...]],
 
 def _check_cells(cells: Sequence[Cell]) -> None:
     """Validate every cell's study configuration with evaluate's own check (when it has one)."""
-    import importlib
+    from scn_mujoco.study.options import config_from_args
 
-    evaluate = importlib.import_module("scn_mujoco.commands.evaluate")
-    check = getattr(evaluate, "config_from_args", None)
-    if check is None:
-        return
     for cell in cells:
         try:
-            check(cell_args(cell, Path("x")))
+            config_from_args(cell_args(cell, Path("x")))
         except ConfigError as exc:
             keys = ", ".join(f"{k}={_slug(v)}" for k, v in cell.values.items())
             raise ConfigError(f"cell {cell.name} ({keys}): {exc}") from None

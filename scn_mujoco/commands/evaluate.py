@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.constants import DT, LAMBDA, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.locking import output_lock
+from scn_mujoco.study.options import config_from_args
 from scn_mujoco.validation import (
     check_count,
     check_output_dir,
@@ -73,29 +73,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_backend_arguments(p)
     p.set_defaults(func=handle)
-
-
-def config_from_args(args: argparse.Namespace):
-    """The validated :class:`~scn_mujoco.study.StudyConfig` of the command line."""
-    from scn_mujoco.study import StudyConfig, parse_agents, parse_planners
-    from scn_mujoco.study.experiments import parse_floats
-
-    lambdas = parse_floats(args.lambdas, "--lambda") if args.lambdas is not None else None
-    arrivals = tuple(a.strip() for a in args.arrived.split(",") if a.strip())
-    cfg = StudyConfig(
-        arena=args.arena,
-        agents=tuple(sorted(parse_agents(args.agents))),
-        scenarios=args.scenarios,
-        seed=args.seed,
-        max_steps=args.max_steps if args.max_steps is not None else round(TIME_LIMIT / DT),
-        checkpoint_dir=Path(args.checkpoint_dir) if args.checkpoint_dir else None,
-        planners=parse_planners(args.planner, lambdas, args.efficiency),
-        arrivals=arrivals,
-        crowd=args.crowd.strip().lower(),
-        variation=args.variation.strip().lower(),
-    )
-    cfg.validate()
-    return cfg
 
 
 def handle(args: argparse.Namespace) -> int:

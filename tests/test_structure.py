@@ -1,0 +1,43 @@
+"""Structure rules of the package (issue 13): only the command line imports the commands."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE_DIRS = ("scn_mujoco", "controllers", "training")
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+        elif (isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "import_module"
+              and node.args and isinstance(node.args[0], ast.Constant)):
+            names.add(str(node.args[0].value))
+    return names
+
+
+def test_no_module_outside_commands_imports_them():
+    offenders = []
+    for folder in PACKAGE_DIRS:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel.startswith("scn_mujoco/commands/") or rel == "scn_mujoco/cli.py":
+                continue
+            bad = {m for m in _imports(path) if m.startswith("scn_mujoco.commands")}
+            if bad:
+                offenders.append(f"{rel}: {sorted(bad)}")
+    assert not offenders, offenders
+
+
+def test_rule_detects_an_offender(tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("import importlib\nimportlib.import_module('scn_mujoco.commands.run')\n"
+                     "from scn_mujoco.commands.evaluate import handle\n")
+    assert _imports(probe) >= {"scn_mujoco.commands.run", "scn_mujoco.commands.evaluate"}
