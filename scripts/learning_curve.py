@@ -30,7 +30,8 @@ def points(folder: Path) -> list[dict]:
                     "hidden": tr["config"]["hidden"], "steps": tr["state"]["steps"],
                     "seen": tr["state"]["examples_seen"], "train_s": tr["state"]["train_s"],
                     "epochs": tr["state"]["epoch"], "val": val,
-                    "stopped": meta["metrics"].get("stopped") or "running",
+                    "stopped": ("budget reached" if meta["metrics"].get("val_at_stop")
+                                else meta["metrics"].get("stopped") or "running"),
                     "history": tr["state"]["history"],
                     "datasets": [d["name"] for d in meta["datasets"]]})
     return out
