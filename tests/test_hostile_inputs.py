@@ -220,7 +220,7 @@ def test_unbounded_work_is_refused_quickly(args: list[str], match: str, isolated
 
 @pytest.mark.parametrize("option, value, isolated", first_only([
     ("--lr", "inf"), ("--lr", "nan"), ("--lr", "-1"), ("--max-steps", "-1"), ("--epochs", "0"),
-    ("--batch-size", "0"), ("--max-examples", "0"), ("--seed", "-1"),
+    ("--batch-size", "0"), ("--max-examples", "0"), ("--seed", "-1"), ("--threads", "0"),
 ]))
 def test_training_settings_are_validated(option: str, value: str, isolated: bool,
                                          small_dataset: Path, tmp_path: Path) -> None:

@@ -66,6 +66,10 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                         "SECONDS (learning curves at equal compute time; resumable)")
     t.add_argument("--no-test", action="store_true",
                    help="do not load or evaluate the test split (learning curves use validation)")
+    t.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads for this invocation (default: all cores). On a machine"
+                        " shared with other jobs use 1: a 2-thread step waiting for a busy core"
+                        " slows down many times over. Weights are reproducible for a fixed count")
     t.set_defaults(func=handle_train)
 
     m = sub.add_parser("model", help="inspect trained models")
@@ -184,6 +188,8 @@ def handle_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"--resume: no checkpoint at {out}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ConfigError(f"--max-steps must be a positive integer, got {args.max_steps}")
+    if args.threads is not None and not 1 <= args.threads <= 1024:
+        raise ConfigError(f"--threads must be an integer from 1 to 1024, got {args.threads}")
     if args.save_every is not None and not (math.isfinite(args.save_every)
                                             and args.save_every > 0):
         raise ConfigError(f"--save-every must be a positive number of seconds, got "
@@ -238,7 +244,8 @@ def handle_train(args: argparse.Namespace) -> int:
     print(f"examples loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     result = train(data, config, out_path=out, resume_from=out if args.resume else None,
                    max_steps=args.max_steps, save_every_s=args.save_every,
-                   num_threads=os.cpu_count(), record=o, max_train_s=args.max_train_s)
+                   num_threads=args.threads or os.cpu_count(), record=o,
+                   max_train_s=args.max_train_s)
     print(f"trained {result.epochs} epochs, {result.steps} steps ({result.stopped}); final loss"
           f" {result.final_loss:.4f}; checkpoint {result.path}")
     return 0
