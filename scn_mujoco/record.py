@@ -267,8 +267,11 @@ def write_recording(traj: Trajectory, path: str | Path, *, trail_steps: int = TR
     from scn_mujoco.io import atomic_write
 
     def write(tmp: Path) -> None:
+        # The recording is encoded in memory and written here, not by rerun's file sink: on a
+        # full disk that sink logs several lines to stderr from its own thread; a Python write
+        # fails with one OSError that atomic_write turns into one clean error line.
         rec = rr.RecordingStream(application_id)
-        rec.save(tmp)
+        stream = rec.binary_stream()
         log = _Logger(rec, traj, trail_steps)
         log.static()
         log.agents()
@@ -276,7 +279,11 @@ def write_recording(traj: Trajectory, path: str | Path, *, trail_steps: int = TR
         log.braids()
         log.extras()
         rec.flush()
+        data = stream.read(flush=True) or b""
         rec.disconnect()
+        data += stream.read(flush=True) or b""
+        with open(tmp, "wb") as f:
+            f.write(data)
 
     def verify(tmp: Path) -> None:
         if tmp.stat().st_size == 0:
