@@ -7,12 +7,14 @@ recorded base positions, then ``mj_forward``) and renders it with :class:`mujoco
 
 * the arena (floor, walls) from the arena's ``top`` camera (straight down) or its
   ``perspective`` camera;
-* the agents in their world colours (the run command colours SCN agents red), labelled with
-  their index and policy; agents that have arrived are drawn faded;
+* the agents in their world colours (the run command colours SCN agents red);
 * the goal markers (the world's ``goal{i}`` discs, geom group 2, which the scene option shows);
-* a short trail per agent: flat segments through its last ``trail_steps`` recorded positions
-  (2 s), fading into the floor colour with age, added to the scene after ``update_scene`` (the
-  scene-modification hook pattern; pass ``overlay`` for more); the sim time in a corner.
+* what the overlays add (:mod:`scn_mujoco.overlays`; the scene-modification hook pattern): every
+  overlay is a callable ``overlay(scene, t)`` run after ``update_scene`` and before the scene is
+  drawn, the built-in ones first (agents that have arrived drawn faded; a short trail per agent
+  through its last ``trail_steps`` recorded positions (2 s), fading into the floor colour with
+  age; each agent's index and policy beside it and the sim time in a corner), then the user's
+  (``overlay=``).
 
 The model is copied: the copy gets softer lighting (true colours on upward faces), a floor that
 reaches past the camera's view, and its camera moved along its axis so that the walls fill the
@@ -34,7 +36,7 @@ from __future__ import annotations
 import copy
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import mujoco
@@ -43,21 +45,27 @@ import numpy as np
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.io import current_umask
+from scn_mujoco.overlays import (  # noqa: F401  (re-exported: the overlay constants' old home)
+    ARRIVED_FADE,
+    TRAIL_FADE,
+    TRAIL_HEIGHT,
+    TRAIL_RADIUS,
+    ArrivedDimming,
+    Labels,
+    Overlay,
+    Trails,
+    as_overlays,
+)
 from scn_mujoco.trajectory import Trajectory
+from scn_mujoco.video import H264Writer, verify_video
+from scn_mujoco.video import first_line as _first_line
+from scn_mujoco.video import free_space_hint as _free_space_hint
 from scn_mujoco.world import World
 
 #: Default video frames per second (video time = sim time: 5 frames per 0.2 s control step).
 DEFAULT_FPS = 25
 #: Control steps of history drawn as each agent's trail (2 s at dt = 0.2 s).
 TRAIL_STEPS = 10
-#: Trail geometry: a flat box per segment, half-width [m], height above the floor [m], and
-#: the colour old segments fade into (the floor's).
-TRAIL_GEOM = mujoco.mjtGeom.mjGEOM_BOX
-TRAIL_RADIUS = 0.03
-TRAIL_HEIGHT = 0.012
-TRAIL_FADE = (0.9, 0.9, 0.87, 1.0)
-#: Agents that have reached their goal are drawn this far faded into :data:`TRAIL_FADE`.
-ARRIVED_FADE = 0.55
 #: MSAA samples per pixel. Off: on a CPU (Mesa llvmpipe) 4x MSAA takes ~2.5x the frame time
 #: for a barely visible gain in a 640x480 top-down view.
 DEFAULT_SAMPLES = 0
@@ -74,7 +82,6 @@ _PROBE_XML = """
 <mujoco><worldbody><light pos="0 0 1"/><geom type="sphere" size="0.1"/></worldbody></mujoco>
 """
 
-Overlay = Callable[[mujoco.MjvScene, float], None]
 
 
 def gl_platform() -> str:
@@ -91,11 +98,6 @@ def _install_hint(platform: str) -> str:
     if platform in GL_PACKAGES:
         return f"apt-get install {GL_PACKAGES[platform]}, or use {others}"
     return f"use {others}"
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 def check_gl() -> str:
@@ -192,6 +194,15 @@ def _fit_camera(m: mujoco.MjModel, cam: int, points: np.ndarray, aspect: float,
     m.cam_pos[cam] = target - hi * fwd
 
 
+def pixels_per_metre(m: mujoco.MjModel, d: mujoco.MjData, cam: int, height: int) -> float:
+    """Frame pixels per metre [px/m] on the floor where camera ``cam``'s axis meets it (needs
+    ``mj_forward``); for a camera that does not look down, at the distance of the origin."""
+    pos = d.cam_xpos[cam]
+    fwd = -d.cam_xmat[cam].reshape(3, 3)[:, 2]
+    depth = -pos[2] / fwd[2] if fwd[2] < -1e-3 else float(np.linalg.norm(pos))
+    return float(height / (2.0 * max(depth, 1e-6) * np.tan(np.deg2rad(m.cam_fovy[cam]) / 2.0)))
+
+
 def _soften_lighting(m: mujoco.MjModel) -> None:
     """Light the scene so that lit top faces show the agents' true colours (total ~1).
 
@@ -231,8 +242,18 @@ class Replay:
             (frames narrower than :data:`MIN_LABEL_WIDTH` get none).
         samples: multisample anti-aliasing samples per pixel (default
             :data:`DEFAULT_SAMPLES` = 0; None keeps the arena's ``offsamples``, 4).
-        overlay: optional hook ``overlay(scene, t)`` called after the built-in additions, to
-            append more geoms to the ``mujoco.MjvScene`` before it is drawn.
+        overlay: the user's overlays: one callable ``overlay(scene, t)`` or a sequence of them
+            (see :mod:`scn_mujoco.overlays`), called in order after the built-in ones.
+        dim_arrived: draw agents that have arrived faded.
+
+    Attributes:
+        overlays: every overlay a frame goes through, in order: the built-ins the options turn
+            on (:class:`~scn_mujoco.overlays.ArrivedDimming`, :class:`~scn_mujoco.overlays.Trails`,
+            :class:`~scn_mujoco.overlays.Labels`), then the user's. Each is called as
+            ``overlay(scene, t)`` after ``update_scene`` and before the scene is drawn; the list
+            may be edited.
+        xy: the agents' positions (n, 2) [m] as last posed (:meth:`pose`).
+        pixels_per_metre: frame pixels per metre on the floor at the centre of the view [px/m].
     """
 
     def __init__(
@@ -246,7 +267,8 @@ class Replay:
         trail_steps: int = TRAIL_STEPS,
         labels: bool = True,
         samples: int | None = DEFAULT_SAMPLES,
-        overlay: Overlay | None = None,
+        overlay: Overlay | Sequence[Overlay] | None = None,
+        dim_arrived: bool = True,
     ) -> None:
         if camera not in CAMERAS:
             raise RenderError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERAS)}")
@@ -261,10 +283,7 @@ class Replay:
         self.width, self.height = int(width), int(height)
         self.trail_steps = int(trail_steps)
         self.labels = bool(labels) and self.width >= MIN_LABEL_WIDTH
-        self._trail_width = TRAIL_RADIUS
-        self._fade = np.asarray(TRAIL_FADE, dtype=np.float32)
-        self._names = [f"{i} {p}" for i, p in enumerate(traj.policies)]
-        self.overlay = overlay
+        user_overlays = as_overlays(overlay)
         m = copy.copy(world.model)  # private copy: sizes and camera may change below
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
@@ -286,11 +305,20 @@ class Replay:
         self._qpos = idx.qpos[:, :2]
         self._base_xy = m.body_pos[idx.body, :2].copy()
         self._q0 = m.qpos0.copy()
-        self._colours = np.asarray(world.colours, dtype=np.float32)
-        self._geom_agent = idx.geom_agent
+        self.xy = np.asarray(traj.positions[0], dtype=np.float64).copy()
+        mujoco.mj_forward(m, self.data)
+        self.pixels_per_metre = pixels_per_metre(m, self.data, self.camera_id, self.height)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 0
         self.option.geomgroup[[0, 1, 2]] = 1  # world, robot visuals, goal markers
+        builtins: list[Overlay] = []
+        if dim_arrived:
+            builtins.append(ArrivedDimming(self))
+        if self.trail_steps > 0:
+            builtins.append(Trails(self, self.trail_steps))
+        if self.labels:
+            builtins.append(Labels(self))
+        self.overlays: list[Overlay] = [*builtins, *user_overlays]
         try:
             font = mujoco.mjtFontScale.mjFONTSCALE_100 if self.width <= 800 else (
                 mujoco.mjtFontScale.mjFONTSCALE_150)
@@ -327,107 +355,20 @@ class Replay:
         d.qpos[:] = self._q0
         d.qpos[self._qpos] = xy - self._base_xy
         mujoco.mj_forward(self.model, d)
+        self.xy = xy
         return xy
 
     def render(self, t: float) -> np.ndarray:
         """The frame at sim time ``t`` [s]: uint8 RGB of shape (height, width, 3)."""
         if self.renderer is None:
             raise RenderError("the renderer is closed")
-        xy = self.pose(t)
+        self.pose(t)
         r = self.renderer
         r.update_scene(self.data, self.camera_id, scene_option=self.option)
         scene = r.scene
-        self._dim_arrived(scene, t)
-        if self.trail_steps > 0:
-            self._add_trails(scene, xy, t)
-        if self.labels:
-            self._add_labels(scene, xy, t)
-        if self.overlay is not None:
-            self.overlay(scene, t)
+        for overlay in self.overlays:
+            overlay(scene, t)
         return r.render()
-
-    def _dim_arrived(self, scene: mujoco.MjvScene, t: float) -> None:
-        steps = self.traj.arrival_steps
-        arrived = (steps >= 0) & (steps * self.traj.dt <= t + 1e-9)
-        if not arrived.any():
-            return
-        geom_obj = int(mujoco.mjtObj.mjOBJ_GEOM)
-        for g in range(scene.ngeom):
-            geom = scene.geoms[g]
-            if geom.objtype == geom_obj and 0 <= geom.objid < len(self._geom_agent):
-                agent = self._geom_agent[geom.objid]
-                if agent >= 0 and arrived[agent]:
-                    geom.rgba[:3] = ((1.0 - ARRIVED_FADE) * geom.rgba[:3]
-                                     + ARRIVED_FADE * self._fade[:3])
-
-    def _add_trails(self, scene: mujoco.MjvScene, xy: np.ndarray, t: float) -> None:
-        """Opaque segments through the last ``trail_steps`` positions, fading into the floor.
-
-        Fading mixes the agent's colour with :data:`TRAIL_FADE` (no alpha blending: on a CPU,
-        transparent geoms cost several times more than opaque ones).
-        """
-        positions = self.traj.positions
-        dt = self.traj.dt
-        k_now = int(np.floor(min(max(t / dt, 0.0), positions.shape[0] - 1) + 1e-9))
-        k0 = max(0, k_now - self.trail_steps)
-        kind = int(TRAIL_GEOM)
-        box = int(mujoco.mjtGeom.mjGEOM_BOX)
-        eye = np.eye(3).reshape(-1)
-        zero = np.zeros(3)
-        fade = self._fade
-        a3 = np.full(3, TRAIL_HEIGHT)
-        b3 = np.full(3, TRAIL_HEIGHT)
-        for i in range(positions.shape[1]):
-            pts = np.concatenate([positions[k0 : k_now + 1, i], xy[i][None]], axis=0)
-            segs = len(pts) - 1
-            for s in range(segs):
-                if scene.ngeom >= scene.maxgeom:
-                    return
-                a, b = pts[s], pts[s + 1]
-                if abs(b[0] - a[0]) + abs(b[1] - a[1]) < 1e-4:
-                    continue
-                w = 0.25 + 0.75 * (s + 1) / (self.trail_steps + 1)  # old 0.25 .. new 1
-                colour = (w * self._colours[i] + (1.0 - w) * fade).astype(np.float32)
-                colour[3] = 1.0
-                geom = scene.geoms[scene.ngeom]
-                if kind == box:  # mjv_connector has no boxes: pose the segment directly
-                    d = b - a
-                    length = float(np.hypot(d[0], d[1]))
-                    c, sn = d / length
-                    mat = np.array([c, -sn, 0.0, sn, c, 0.0, 0.0, 0.0, 1.0])
-                    size = np.array([length / 2 + self._trail_width, self._trail_width, 0.002])
-                    pos = np.array([(a[0] + b[0]) / 2, (a[1] + b[1]) / 2, TRAIL_HEIGHT])
-                    mujoco.mjv_initGeom(geom, kind, size, pos, mat, colour)
-                else:
-                    a3[:2], b3[:2] = a, b
-                    mujoco.mjv_initGeom(geom, kind, zero, zero, eye, colour)
-                    mujoco.mjv_connector(geom, kind, self._trail_width, a3, b3)
-                scene.ngeom += 1
-
-    def _add_labels(self, scene: mujoco.MjvScene, xy: np.ndarray, t: float) -> None:
-        label = int(mujoco.mjtGeom.mjGEOM_LABEL)
-        black = np.array([0.05, 0.05, 0.05, 1.0], dtype=np.float32)
-        eye = np.eye(3).reshape(-1)
-        # The time stamp sits in the camera frame, 2 m in front, near the top-left corner.
-        d = self.data
-        cam = self.camera_id
-        axes = d.cam_xmat[cam].reshape(3, 3)  # columns: right, up, backwards
-        half = np.tan(np.deg2rad(self.model.cam_fovy[cam]) / 2.0)
-        aspect = self.width / self.height
-        corner = d.cam_xpos[cam] + 2.0 * (
-            -axes[:, 2] + half * (-0.96 * aspect * axes[:, 0] + 0.86 * axes[:, 1])
-        )
-        items = [(corner, f"t = {t:.1f} s")]
-        z = float(np.max(self.data.xpos[self.world.index.body, 2])) + 0.35
-        items += [(np.array([x + 0.3, y + 0.2, z]), name)
-                  for (x, y), name in zip(xy, self._names, strict=True)]
-        for pos, text in items:
-            if scene.ngeom >= scene.maxgeom:
-                return
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, label, np.zeros(3), np.asarray(pos, float), eye, black)
-            geom.label = text
-            scene.ngeom += 1
 
     def frames(self, times: np.ndarray) -> Iterator[np.ndarray]:
         """Frames at the given sim times [s], each (height, width, 3) uint8."""
@@ -443,37 +384,6 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
 
 
-def _free_space_hint(path: Path) -> str:
-    """ "; N free on FOLDER" when the folder of ``path`` is nearly full, else ""."""
-    from scn_mujoco.validation import free_disk_bytes, human_bytes
-
-    try:
-        free = free_disk_bytes(path.parent)
-    except OSError:
-        return ""
-    return f" (only {human_bytes(free)} free on {path.parent}: disk full?)" if free < 2**24 else ""
-
-
-def _verify_video(tmp: Path, path: Path, frames: int) -> None:
-    """Re-open the finished temporary mp4 and check its frame count before it is renamed.
-
-    A full disk can end an mp4 without its index ("moov atom not found"): ffmpeg's writer does
-    not always report it, so the file is read back. Raises RenderError naming ``path``.
-    """
-    import imageio_ffmpeg
-
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    try:
-        counted, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp))
-    except (RuntimeError, OSError, ValueError) as exc:
-        raise RenderError(f"cannot write video {path}: the written file does not play back"
-                          f" ({_first_line(exc)}){_free_space_hint(path)}") from None
-    if counted != frames:
-        raise RenderError(f"cannot write video {path}: {counted} of {frames} frames were"
-                          f" written{_free_space_hint(path)}")
-
-
 def write_video(
     traj: Trajectory,
     world: World,
@@ -487,10 +397,15 @@ def write_video(
     trail_steps: int = TRAIL_STEPS,
     labels: bool = True,
     samples: int | None = DEFAULT_SAMPLES,
-    overlay: Overlay | None = None,
+    overlay: Overlay | Sequence[Overlay] | None = None,
+    dim_arrived: bool = True,
     progress: bool | None = None,
 ) -> dict:
     """Render ``traj`` to an H.264 mp4 at ``path`` (written to a temporary file, then renamed).
+
+    Frames are rendered here and encoded by ffmpeg in its own process at the same time
+    (:class:`scn_mujoco.video.H264Writer`); the finished file is read back and its frames
+    counted before the rename.
 
     Args:
         traj: the episode; world: the world it ran in (see :class:`Replay`).
@@ -499,7 +414,7 @@ def write_video(
         camera: ``"top"`` or ``"perspective"``.
         fps: frames per second of the video (default :data:`DEFAULT_FPS`).
         speed: sim seconds per video second (1: real time).
-        trail_steps, labels, samples, overlay: see :class:`Replay`.
+        trail_steps, labels, samples, overlay, dim_arrived: see :class:`Replay`.
         progress: show a progress bar on stderr (default: only when stderr is a terminal).
 
     Returns:
@@ -509,7 +424,6 @@ def write_video(
     Raises:
         RenderError: no GL context, or the video cannot be written (no partial file is left).
     """
-    import imageio_ffmpeg
     from tqdm import tqdm
 
     fps = float(DEFAULT_FPS if fps is None else fps)
@@ -526,29 +440,21 @@ def write_video(
     try:
         with Replay(traj, world, width=width, height=height, camera=camera,
                     trail_steps=trail_steps, labels=labels, samples=samples,
-                    overlay=overlay) as replay:
-            writer = imageio_ffmpeg.write_frames(
-                str(tmp), size, fps=fps, codec="libx264", pix_fmt_out="yuv420p", quality=7,
-                macro_block_size=1, ffmpeg_log_level="quiet", output_params=["-f", "mp4"],
-            )
-            writer.send(None)  # start ffmpeg
-            try:
-                bar = tqdm(times, desc=f"video {path.name}", unit="frame", leave=False,
-                           disable=None if progress is None else not progress)
-                for t in bar:
-                    t0 = time.perf_counter()
-                    frame = replay.render(float(t))
-                    render_s += time.perf_counter() - t0
-                    writer.send(np.ascontiguousarray(_even(frame)))
-            finally:
-                writer.close()
-        _verify_video(tmp, path, len(times))
+                    overlay=overlay, dim_arrived=dim_arrived) as replay, \
+                H264Writer(tmp, size, fps, name=path) as writer:
+            bar = tqdm(times, desc=f"video {path.name}", unit="frame", leave=False,
+                       disable=None if progress is None else not progress)
+            for t in bar:
+                t0 = time.perf_counter()
+                frame = replay.render(float(t))
+                render_s += time.perf_counter() - t0
+                writer.write(_even(frame))
+        verify_video(tmp, path, len(times))
         os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except RenderError:
         raise
-    except (OSError, RuntimeError, BrokenPipeError) as exc:
-        # ffmpeg is quiet (its own lines would break the one-line error): name the likely cause
+    except (OSError, RuntimeError) as exc:
         raise RenderError(f"cannot write video {path}: {_first_line(exc)}"
                           f"{_free_space_hint(path)}") from None
     finally:

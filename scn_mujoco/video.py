@@ -1,0 +1,198 @@
+"""H.264 mp4 output: RGB frames piped to ffmpeg in a separate process, then read back.
+
+ffmpeg is imageio-ffmpeg's binary (there is no system ffmpeg). Encoder settings: libx264,
+preset :data:`DEFAULT_PRESET` (``veryfast``: at CRF 15 its files of our top-down scenes are as
+small as the default ``medium``'s at 40 % less encoding time), CRF :data:`DEFAULT_CRF` (15, what
+imageio's ``quality=7`` gave before), ``yuv420p`` so that every player opens the file, and
+x264's own thread count.
+
+Render and encode overlap: the pipe to ffmpeg is enlarged to hold whole frames (Linux
+``F_SETPIPE_SZ``, up to ``/proc/sys/fs/pipe-max-size``), so writing a frame returns as soon as it
+is in the pipe and the next frame renders while ffmpeg converts and encodes the last one.
+A finished file is re-opened and its frames counted (:func:`verify_video`) before the caller
+renames it into place.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import tempfile
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from scn_mujoco.errors import RenderError
+
+#: x264 preset (speed / compression trade-off) and constant-rate factor (quality, lower = better).
+DEFAULT_PRESET = "veryfast"
+DEFAULT_CRF = 15
+#: Seconds ffmpeg may take to finish the file after its input ends.
+FINISH_TIMEOUT_S = 120.0
+
+_F_SETPIPE_SZ = 1031  # fcntl.F_SETPIPE_SZ (Linux), also where Python's fcntl lacks the name
+
+
+def first_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` of an exception."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def free_space_hint(path: Path) -> str:
+    """ " (only N free on FOLDER: disk full?)" when the folder of ``path`` is nearly full,
+    else ""."""
+    from scn_mujoco.validation import free_disk_bytes, human_bytes
+
+    try:
+        free = free_disk_bytes(path.parent)
+    except OSError:
+        return ""
+    return f" (only {human_bytes(free)} free on {path.parent}: disk full?)" if free < 2**24 else ""
+
+
+def _grow_pipe(pipe: object, size: int) -> int:
+    """Enlarge a pipe's kernel buffer towards ``size`` bytes; returns its new size (0: unknown)."""
+    try:
+        import fcntl
+
+        limit = int(Path("/proc/sys/fs/pipe-max-size").read_text())
+        return fcntl.fcntl(pipe.fileno(), _F_SETPIPE_SZ, min(size, limit))  # type: ignore[attr-defined]
+    except (OSError, ValueError, ImportError, AttributeError):
+        return 0
+
+
+def _ffmpeg_message(text: str) -> str:
+    """The last line ffmpeg wrote, without its ``[muxer @ 0x...]`` prefix."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        return ""
+    return re.sub(r"^\[[^\]]*\]\s*", "", lines[-1])
+
+
+class H264Writer:
+    """Writes RGB frames to an H.264 mp4 through an ffmpeg process (use as a context manager).
+
+    Args:
+        path: the file ffmpeg writes (the caller's temporary name).
+        size: (width, height) [px], both even (yuv420p).
+        fps: frames per second of the video.
+        name: the path to name in error messages (the final one; default ``path``).
+        preset, crf: x264 settings (see :data:`DEFAULT_PRESET`, :data:`DEFAULT_CRF`).
+
+    Raises:
+        RenderError: ffmpeg cannot be started, or fails while writing (the message names
+            ``name`` and ffmpeg's last line).
+    """
+
+    def __init__(self, path: str | Path, size: tuple[int, int], fps: float, *,
+                 name: str | Path | None = None, preset: str = DEFAULT_PRESET,
+                 crf: int = DEFAULT_CRF) -> None:
+        import imageio_ffmpeg
+
+        w, h = (int(v) for v in size)
+        if w <= 0 or h <= 0 or w % 2 or h % 2:
+            raise RenderError(f"an H.264 frame size must be even and positive, got {w}x{h}")
+        self.size = (w, h)
+        self.name = Path(name if name is not None else path)
+        self.frames = 0
+        self._shape = (h, w, 3)
+        self._done = False
+        self._said = ""
+        cmd = [
+            imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error",
+            "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", f"{float(fps):.6g}",
+            "-i", "pipe:0", "-an",
+            "-c:v", "libx264", "-preset", preset, "-crf", str(int(crf)), "-pix_fmt", "yuv420p",
+            "-f", "mp4", str(path),
+        ]
+        self._err = tempfile.TemporaryFile()
+        try:
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                          stderr=self._err)
+        except OSError as exc:
+            self._err.close()
+            raise RenderError(f"cannot write video {self.name}: cannot start ffmpeg"
+                              f" ({first_line(exc)})") from None
+        #: Kernel buffer of the pipe to ffmpeg [bytes] (0: not known).
+        self.pipe_bytes = _grow_pipe(self._proc.stdin, 2 * w * h * 3)
+
+    def _failure(self, what: str) -> RenderError:
+        self.abort()
+        said = self._said
+        detail = f"ffmpeg: {said}" if said else what
+        return RenderError(f"cannot write video {self.name}: {detail}{free_space_hint(self.name)}")
+
+    def write(self, frame: np.ndarray) -> None:
+        """Send one frame, uint8 (height, width, 3) RGB; blocks only while the pipe is full."""
+        if frame.shape != self._shape or frame.dtype != np.uint8:
+            raise RenderError(f"a frame must be uint8 of shape {self._shape}, got"
+                              f" {frame.dtype} {frame.shape}")
+        try:
+            self._proc.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
+        except OSError as exc:  # BrokenPipeError: ffmpeg ended early (full disk, ...)
+            raise self._failure(first_line(exc)) from None
+        self.frames += 1
+
+    def close(self) -> None:
+        """End the input and wait for ffmpeg to finish the file; raises RenderError if it failed."""
+        if self._done:
+            return
+        try:
+            self._proc.stdin.close()
+            code = self._proc.wait(timeout=FINISH_TIMEOUT_S)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise self._failure(first_line(exc)) from None
+        if code != 0:
+            raise self._failure(f"ffmpeg exited with code {code}")
+        self._done = True
+        self._err.close()
+
+    def abort(self) -> None:
+        """Stop ffmpeg without finishing the file (after an error); idempotent."""
+        if self._done:
+            return
+        self._done = True
+        if self._proc.returncode is None:
+            self._proc.kill()
+            self._proc.wait()
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        self._err.seek(0)
+        self._said = _ffmpeg_message(self._err.read().decode("utf-8", "replace"))
+        self._err.close()
+
+    def __enter__(self) -> H264Writer:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def verify_video(tmp: Path, path: Path, frames: int) -> None:
+    """Re-open the finished temporary mp4 and check its frame count before it is renamed.
+
+    A full disk can end an mp4 without its index ("moov atom not found"): ffmpeg does not
+    always report it, so the file is read back (stream copy, no decoding). Raises RenderError
+    naming ``path``.
+    """
+    import imageio_ffmpeg
+
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    try:
+        counted, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp))
+    except (RuntimeError, OSError, ValueError) as exc:
+        raise RenderError(f"cannot write video {path}: the written file does not play back"
+                          f" ({first_line(exc)}){free_space_hint(path)}") from None
+    if counted != frames:
+        raise RenderError(f"cannot write video {path}: {counted} of {frames} frames were"
+                          f" written{free_space_hint(path)}")
