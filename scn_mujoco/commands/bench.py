@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import argparse
 
-from scn_mujoco.commands import bench_dataset, bench_labeller, bench_peers, bench_sim
+from scn_mujoco.commands import (
+    bench_dataset,
+    bench_labeller,
+    bench_peers,
+    bench_render,
+    bench_sim,
+)
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.validation import check_count, check_output_file, positive_int
 
@@ -30,6 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     bench_labeller.add_parser(bsub)
     bench_peers.add_parser(bsub)
     bench_dataset.add_parser(bsub)
+    bench_render.add_parser(bsub)
     _add_env_parser(bsub)
     from scn_mujoco.training.bench import add_train_bench
 
