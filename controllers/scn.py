@@ -137,7 +137,8 @@ class SCNPlanner:
         self.length = float(np.linalg.norm(self.offsets[0, -1]))
         self.efficiency = efficiency
         self.e_scale = self.length if efficiency == "action_lengths" else 1.0
-        self.topologies = topologies(n, model.config.K)
+        # a tuple: the scorer reads an unchanged word list only once
+        self.topologies = tuple(topologies(n, model.config.K))
         others = self.order[1:]
         self.checker = _collision_checker(
             scenario.arena, robots[agent], len(self.headings), self.offsets.shape[1],
@@ -183,13 +184,27 @@ class SCNPlanner:
         window = history[-T_P:][:, self.order]
         return to_agent_frame(window, self.start, self.goal)
 
-    def score(self, context: np.ndarray, paths: np.ndarray) -> np.ndarray:
-        """ScoreTopologies: (A', W) probabilities of every topology for each path (A', T_f, 2)."""
+    def model_inputs(self, context: np.ndarray, paths: np.ndarray) -> np.ndarray:
+        """The model's inputs (A', T_p + T_f, 2n+1) for paths (A', T_f, 2) and one context."""
         from scn_mujoco.training.features import build_inputs
 
         local = to_agent_frame(paths, self.start, self.goal)
         ctx = np.broadcast_to(context, (len(paths), *context.shape))
-        return self.model.topology_distribution(build_inputs(ctx, local), self.topologies)
+        return build_inputs(ctx, local)
+
+    def score(self, context: np.ndarray, paths: np.ndarray) -> np.ndarray:
+        """ScoreTopologies: (A', W) probabilities of every topology for each path (A', T_f, 2)."""
+        return self.model.topology_distribution(self.model_inputs(context, paths),
+                                                self.topologies)
+
+    def collisions(self, obs: Observation, paths: np.ndarray) -> np.ndarray:
+        """CollisionChecking: (A, W) bool hits of the paths against walls and the other agents'
+        constant-velocity predictions (agents that left the scene ignored)."""
+        others = self.order[1:]
+        steps = np.arange(1, paths.shape[1] + 1)[None, :, None] * obs.dt
+        predicted = obs.positions[others, None, :] + obs.velocities[others, None, :] * steps
+        predicted[obs.absent[others]] = np.nan
+        return self.checker.check(paths, predicted)
 
     def act(self, obs: Observation, agents: np.ndarray) -> PlanarVelocity:
         i = self.agent
@@ -201,11 +216,7 @@ class SCNPlanner:
             return PlanarVelocity(np.concatenate([v, [[0.0]]], axis=1))
         pos = obs.positions[i]
         paths = self.candidate_paths(pos)
-        others = self.order[1:]
-        steps = np.arange(1, paths.shape[1] + 1)[None, :, None] * obs.dt
-        predicted = obs.positions[others, None, :] + obs.velocities[others, None, :] * steps
-        predicted[obs.absent[others]] = np.nan
-        hits = self.checker.check(paths, predicted)
+        hits = self.collisions(obs, paths)
         free = ~hits.any(axis=1)
         A = len(paths)
         E = np.linalg.norm(paths[:, -1] - self.goal, axis=1)
@@ -213,8 +224,7 @@ class SCNPlanner:
         cost = np.full(A, np.nan)
         if free.any():
             probs = self.score(self.context(obs.history), paths[free])
-            p = np.clip(probs, 1e-12, 1.0)
-            H[free] = -(probs * np.log(p)).sum(axis=1)
+            H[free] = -(probs * np.log(np.maximum(probs, 1e-12))).sum(axis=1)  # probs <= 1
             cost[free] = utility_cost(E[free], H[free], self.lam, self.e_scale)
             best = int(np.nanargmin(cost))
             direction = paths[best, 0] - pos

@@ -1,90 +1,226 @@
-"""``scn-mujoco bench planner``: per-decision latency of the SCN planner on one core."""
+"""``scn-mujoco bench planner``: the SCN decision against a plain ``nn.LSTM`` model call.
+
+1. **Episodes**: 1 SCN + (n-1) SF on seeded atrium scenarios, with the outcomes as before
+   (arrival, robot-robot contact events of the SCN agent, all-colliding fallbacks). Every
+   planning decision (not the social-force warm-up) is recorded: its observation, its planner
+   and the decision taken.
+2. **Replay, interleaved**: over ``repeats`` rounds, on one torch thread, the recorded decisions
+   are timed in turn as
+   - *limit*: the model call of a plain implementation, the same prefix tree scored with the
+     model's own ``torch.nn.LSTM`` encoder and decoder
+     (:func:`~scn_mujoco.training.plain_tree.plain_tree_distribution`), on exactly the inputs
+     the planner builds for its collision-free actions (built before timing);
+   - *subject*: the whole decision, ``SCNPlanner.act`` (collision query, context, model call,
+     entropies, cost, command);
+   - and, for the profile, the planner's model call alone (the fast scorer, same inputs) and
+     its collision query alone.
+   The ratio of a round is the limit's time over the subject's (decisions/s over plain model
+   calls/s): above 1, a whole decision takes less than the plain model call alone. The replayed
+   decisions are checked to equal the episodes' (same chosen actions).
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import time
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from scn_mujoco.arenas import make_arena
+from scn_mujoco.commands.bench_timing import interleaved, ratio_figures, ratio_line, spread
 from scn_mujoco.controllers.base import Observation, PlanarVelocity
 from scn_mujoco.controllers.scn import SCNPlanner
 from scn_mujoco.controllers.social_force import SocialForce
+from scn_mujoco.errors import SimulationError
 from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import scenario_from_seed
 from scn_mujoco.sim import simulate
 
+#: The issue's aim on a quiet machine, one thread, n = 4 [ms].
+AIM_MEDIAN_MS, AIM_P95_MS = 2.5, 4.0
 
-class _Timed:
-    """Wraps a planner and records the wall time of every planning decision (not warm-up)."""
+
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    """One recorded planning decision: the planner, a frozen copy of its observation, the
+    action it chose (-1 for a stop) and its model inputs (None when every action collided)."""
+
+    planner: SCNPlanner
+    obs: Observation
+    chosen: int
+    inputs: np.ndarray | None
+
+
+class _Recorder:
+    """Wraps a planner; records every planning decision (not the warm-up)."""
 
     def __init__(self, planner: SCNPlanner) -> None:
         self.planner = planner
         self.name = planner.name
-        self.times: list[float] = []
-        self.last_info = None
+        self.decisions: list[Decision] = []
+        self.last_info: dict[str, Any] | None = None
 
     def act(self, obs: Observation, agents: np.ndarray) -> PlanarVelocity:
-        t0 = time.perf_counter()
-        cmd = self.planner.act(obs, agents)
-        if obs.step >= self.planner.warmup:
-            self.times.append(time.perf_counter() - t0)
-        self.last_info = self.planner.last_info
+        p = self.planner
+        cmd = p.act(obs, agents)
+        self.last_info = p.last_info
+        if obs.step >= p.warmup:
+            frozen = _freeze(obs)
+            info = p.last_info or {}
+            free = np.asarray(info["collision_free"], dtype=bool)
+            inputs = None
+            if free.any():
+                paths = info["candidate_paths"][free]
+                inputs = p.model_inputs(p.context(frozen.history), paths)
+            self.decisions.append(Decision(p, frozen, int(info["chosen_action"]), inputs))
         return cmd
 
 
+def _freeze(obs: Observation) -> Observation:
+    """A copy of an observation whose arrays the simulator will not change later."""
+    return dataclasses.replace(
+        obs, **{f.name: np.array(getattr(obs, f.name)) for f in dataclasses.fields(obs)
+                if isinstance(getattr(obs, f.name), np.ndarray)})
+
+
 def planner_episodes(n: int, episodes: int, checkpoint: str | None = None,
-                     seed0: int = 1000) -> dict:
-    """1 SCN + (n-1) SF on seeded atrium scenarios: outcomes and per-decision latency [ms].
-
-    Latency is the wall time of ``SCNPlanner.act`` on planning steps (not the social-force
-    warm-up), with torch on one thread.
-    """
-    import torch
-
+                     seed0: int = 1000) -> tuple[dict[str, Any], list[Decision]]:
+    """Run 1 SCN + (n-1) SF on seeded atrium scenarios: outcomes and the recorded decisions."""
     from scn_mujoco.metrics import contact_events
 
-    torch.set_num_threads(1)
     arena = make_arena("atrium")
     disc = load_robot("disc")
-    times: list[float] = []
-    arrived = 0
-    scn_contacts = 0
-    fallbacks = 0
+    decisions: list[Decision] = []
+    arrived = scn_contacts = fallbacks = 0
     for k in range(episodes):
         sc = scenario_from_seed(arena, n, seed0 + k)
-        timed = _Timed(SCNPlanner.for_scenario(sc, 0, [disc] * n, checkpoint=checkpoint))
+        rec = _Recorder(SCNPlanner.for_scenario(sc, 0, [disc] * n, checkpoint=checkpoint))
         sf = SocialForce(arena, list(sc.sf_params))
-        traj = simulate(sc, [timed] + [sf] * (n - 1), [disc] * n)
-        times.extend(timed.times)
+        traj = simulate(sc, [rec] + [sf] * (n - 1), [disc] * n)
+        decisions.extend(rec.decisions)
         arrived += bool(traj.arrival_steps[0] >= 0)
         rr = traj.robot_robot_contacts()
         scn_contacts += contact_events(rr[(rr[:, 1] == 0) | (rr[:, 2] == 0)])
         fb = traj.extras.get("fallback")
         fallbacks += int(np.nansum(fb)) if fb is not None else 0
-    ms = np.array(times) * 1e3
-    return {"agents": n, "episodes": episodes, "decisions": int(len(ms)),
-            "median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
-            "threads": 1, "scn_arrived_share": arrived / episodes,
-            "scn_robot_robot_contact_events": scn_contacts, "fallback_decisions": fallbacks}
+    outcomes = {"agents": n, "episodes": episodes, "decisions": len(decisions),
+                "scn_arrived_share": arrived / episodes,
+                "scn_robot_robot_contact_events": scn_contacts, "fallback_decisions": fallbacks}
+    return outcomes, decisions
+
+
+def _time_decisions(decisions: list[Decision], times: list[float]) -> float:
+    """Decisions/s of ``SCNPlanner.act`` over the recorded decisions (per-decision s appended)."""
+    agent = np.array([0])
+    total = 0.0
+    for d in decisions:
+        t0 = time.perf_counter()
+        d.planner.act(d.obs, agent)
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        total += dt
+        if d.planner.last_info is None or d.planner.last_info["chosen_action"] != d.chosen:
+            raise SimulationError("a replayed SCN decision differs from the episode's")
+    return len(decisions) / total
+
+
+def _time_model(decisions: list[Decision], call: Any) -> float:
+    """Decisions/s of ``call(planner, inputs)`` (0 time for all-colliding decisions)."""
+    total = 0.0
+    for d in decisions:
+        if d.inputs is None:
+            continue
+        t0 = time.perf_counter()
+        call(d.planner, d.inputs)
+        total += time.perf_counter() - t0
+    return len(decisions) / max(total, 1e-12)
+
+
+def _time_collisions(decisions: list[Decision]) -> float:
+    """Decisions/s of the planner's collision query alone."""
+    total = 0.0
+    for d in decisions:
+        paths = d.planner.candidate_paths(d.obs.positions[0])
+        t0 = time.perf_counter()
+        d.planner.collisions(d.obs, paths)
+        total += time.perf_counter() - t0
+    return len(decisions) / total
+
+
+def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
+    """Interleaved replay (see the module docstring): ratio figures, latency and profile."""
+    from scn_mujoco.training.plain_tree import plain_tree_distribution
+
+    def plain(p: SCNPlanner, x: np.ndarray) -> None:
+        plain_tree_distribution(p.model, x, p.topologies)
+
+    def fast(p: SCNPlanner, x: np.ndarray) -> None:
+        p.model.topology_distribution(x, p.topologies)
+
+    rounds: list[list[float]] = []
+
+    def subject() -> float:
+        rounds.append([])
+        return _time_decisions(decisions, rounds[-1])
+
+    _time_decisions(decisions[:50], [])  # warm-up: plans, caches
+    _time_model(decisions[:50], plain)
+    rates = interleaved({"plain_model_call": lambda: _time_model(decisions, plain),
+                         "decision": subject,
+                         "model_call": lambda: _time_model(decisions, fast),
+                         "collision_query": lambda: _time_collisions(decisions)}, repeats)
+    fig = ratio_figures(rates, "plain_model_call")
+    ms = [np.array(r) * 1e3 for r in rounds]
+    medians = [float(np.median(m)) for m in ms]
+    p95s = [float(np.percentile(m, 95)) for m in ms]
+    shares = {name: [d / r for d, r in zip(rates["decision"], rates[name], strict=True)]
+              for name in ("model_call", "collision_query")}
+    return {"repeats": repeats, "threads": 1,
+            "limit": "model call of the same prefix tree with the model's torch.nn.LSTM modules",
+            "figures": fig, "median_ms": spread(medians), "p95_ms": spread(p95s),
+            "median_ms_rounds": medians, "p95_ms_rounds": p95s,
+            "share_of_decision": {k: spread(v) for k, v in shares.items()}}
 
 
 def bench_planner(args: argparse.Namespace) -> int:
+    """Episodes, then the interleaved replay, per agent count; prints and writes the report."""
+    import torch
+
+    from scn_mujoco.commands.bench_timing import write_report
+
     counts = [args.agents] if args.agents else [3, 4]
-    results = []
-    for n in counts:
-        r = planner_episodes(n, args.episodes)
-        results.append(r)
-        print(f"SCN planner, {n} agents (1 SCN + {n - 1} SF, {r['episodes']} atrium scenarios),"
-              f" {r['decisions']} decisions on one thread: median {r['median_ms']:.2f} ms,"
-              f" p95 {r['p95_ms']:.2f} ms (control step 200 ms); SCN agent arrived in"
-              f" {r['scn_arrived_share']:.0%}, robot-robot contact events involving it:"
-              f" {r['scn_robot_robot_contact_events']}, fallback decisions:"
-              f" {r['fallback_decisions']}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results[0] if len(results) == 1 else results,
-                                              indent=2))
+    report: dict[str, Any] = {"episodes": args.episodes, "repeats": args.repeats,
+                              "aim_n4": {"median_ms": AIM_MEDIAN_MS, "p95_ms": AIM_P95_MS},
+                              "agents": {}}
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for n in counts:
+            outcomes, decisions = planner_episodes(n, args.episodes, args.checkpoint)
+            r = {**outcomes, **bench_decisions(decisions, args.repeats)}
+            report["agents"][str(n)] = r
+            _print(n, r)
+    finally:
+        torch.set_num_threads(prev)
+    write_report(args.json or None, report)
     return 0
+
+
+def _print(n: int, r: dict[str, Any]) -> None:
+    med, p95, share = r["median_ms"], r["p95_ms"], r["share_of_decision"]
+    print(f"SCN planner, {n} agents (1 SCN + {n - 1} SF, {r['episodes']} atrium scenarios,"
+          f" {r['decisions']} decisions): SCN agent arrived in {r['scn_arrived_share']:.0%},"
+          f" robot-robot contact events involving it: {r['scn_robot_robot_contact_events']},"
+          f" fallback decisions: {r['fallback_decisions']}; replayed x {r['repeats']}"
+          " interleaved, one thread:")
+    print(ratio_line("decision", r["figures"]["decision"],
+                     "the plain nn.LSTM prefix tree's model call alone"))
+    print(f"  decision time: median {med['min']:.2f} / {med['median']:.2f} / {med['max']:.2f} ms,"
+          f" p95 {p95['min']:.2f} / {p95['median']:.2f} / {p95['max']:.2f} ms (min / median /"
+          f" max of the rounds; aim at n = 4: median <= {AIM_MEDIAN_MS} ms, p95 <="
+          f" {AIM_P95_MS} ms; control step 200 ms)")
+    print(f"  share of a decision (median round): model call {share['model_call']['median']:.0%},"
+          f" collision query {share['collision_query']['median']:.0%}, the rest"
+          f" {1 - share['model_call']['median'] - share['collision_query']['median']:.0%}")

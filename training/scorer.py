@@ -2,18 +2,28 @@
 
 The planner scores all braid words of length <= K for its candidate actions in one call
 (:meth:`PrefixTreeScorer.topology_distribution`). Decoder states are shared between words with a
-common prefix: step 1 runs on B rows, step 2 on B (V-1) rows (each non-e first token), step j on
-B (V-1)^(j-1) rows. The decoder's LSTM cells are evaluated directly from the weights (recurrent
-products once per parent state, one sigmoid per gate block, the weights transposed and reordered
-once and cached until a parameter changes); word probabilities are then gathered from the tree.
-When every row shares one context (the planner's case), the encoder runs the context once.
+common prefix: level 0 runs on B rows, level 1 on B (V-1) rows (each non-e first token), level j
+on B (V-1)^j rows; e is absorbing, so no prefix containing e is expanded. Per level and layer the
+decoder is one matrix product over every row (all actions and prefixes at once), the recurrent
+product once per parent state, and five in-place elementwise kernels, all in float32
+(:mod:`scn_mujoco.training.fused_lstm`). The encoder is fused the same way; when every row shares
+one context (the planner's case) it runs the context once. The head writes each level's logits
+token-major, (V, rows), so that one log-softmax runs across rows, into one flat table; the
+words' log-probabilities are gathered from it with one index per (row, word, position).
+
+Each batch shape gets a *plan*, built once: buffers and the list of kernel calls on fixed views
+of them (cached per shape, LRU), so a call copies its inputs in and runs kernels, allocating
+nothing proportional to the tree. Batches larger than :data:`BLOCK` rows go block by block.
 
 The training path and the plain inference (``log_prob``, greedy decoding) stay in
 :mod:`scn_mujoco.training.model`; :meth:`TopologyPredictor.topology_distribution` delegates here.
+:mod:`scn_mujoco.training.plain_tree` scores the same tree with ``torch.nn.LSTM`` calls (the
+reference the tests compare with, and the limit of ``scn-mujoco bench planner``).
 """
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
@@ -24,11 +34,91 @@ from torch import Tensor
 
 from scn_mujoco.errors import ConfigError
 
+from ._lstm_kernel import gather_words, log_softmax_columns
+from .fused_lstm import CellState, EncoderPlan, FusedLSTM, Op, cell_op
 from .model import ArrayLike, TopologyPredictor, _word_of, token_index_lut
+
+#: Most input rows scored in one pass through the tree (larger batches go block by block).
+BLOCK = 256
+
+#: Plans (one per batch shape) and gather indices (one per word list and batch size) kept.
+CACHE = 64
+
+
+class _Weights:
+    """The model's weights in the fused layout (see :mod:`~scn_mujoco.training.fused_lstm`)."""
+
+    def __init__(self, model: TopologyPredictor) -> None:
+        with torch.no_grad():
+            self.encoder = FusedLSTM.from_module(model.encoder)
+            self.decoder = FusedLSTM.from_module(model.decoder)
+            emb = model.embedding.weight.detach().float()
+            # (V+1, 4H): layer-0 input part of every token (the bias is added by the cells)
+            self.token = torch.mm(emb, self.decoder.w_ih[0]).contiguous()
+            self.head_w = model.head.weight.detach().float().t().contiguous()  # (H, V)
+            self.head_b = model.head.bias.detach().float().contiguous()  # (V,)
+
+
+class _TreePlan:
+    """Encoder and decoder tree for B rows as one kernel plan.
+
+    Attributes:
+        flat: the log-prob table, level j's (V, B C^j) block after level j-1's, then one 0
+            (the padding of words shorter than K-1): token v after prefix p of row b at level j
+            sits at ``offsets[j] + v B C^j + b C^j + p``.
+        offsets: start of each level's block in ``flat``.
+    """
+
+    def __init__(self, w: _Weights, B: int, V: int, K: int, steps: int, features: int,
+                 context_steps: int, shared: bool) -> None:
+        self.encoder = EncoderPlan(w.encoder, B, steps, features, context_steps, shared)
+        dec = w.decoder
+        H, L, C = dec.hidden, dec.layers, V - 1
+        sizes = [V * B * C**j for j in range(K)]
+        self.offsets = [int(o) for o in np.cumsum([0] + sizes)[:-1]]
+        self.offsets_np = np.array(self.offsets, dtype=np.int64)
+        self.flat = torch.zeros(sum(sizes) + 1)
+        self.flat_np = self.flat.numpy()
+        self.ops: list[Op] = []
+        token = w.token.numpy()
+        hs, cs = list(self.encoder.h), list(self.encoder.c)
+        for j in range(K):
+            nc = 1 if j == 0 else C  # the start token, then every non-e token
+            P = hs[0].shape[0]  # parent rows
+            rows = P * nc
+            inp = hs[0]  # layer 0 reads its input part from the token table instead
+            for i in range(L):
+                rec = torch.zeros(P, 4 * H)
+                h_out, c_out = torch.zeros(rows, H), torch.zeros(rows, H)
+                self.ops.append(_mm(hs[i], dec.w_hh[i], rec))  # once per parent
+                if i == 0:  # the input part of layer 0 is a row of the token table
+                    pre, pre_p, pre_c, pre_off = token, 0, int(j > 0), 1 if j else V
+                else:  # one product for every child row of the level
+                    gates = torch.zeros(rows, 4 * H)
+                    self.ops.append(_mm(inp, dec.w_ih[i], gates))
+                    pre, pre_p, pre_c, pre_off = gates.numpy(), nc, 1, 0
+                self.ops.append(cell_op(pre, pre_p, pre_c, pre_off, rec.numpy(), 1,
+                                        dec.bias[i].numpy(), cs[i], c_out.numpy(),
+                                        h_out.numpy(), nc, 0, P, nc))
+                hs[i], cs[i] = h_out, CellState(c_out.numpy(), 1, 0)
+                inp = h_out
+            logits = torch.zeros(rows, V)
+            self.ops += [_mm(inp, w.head_w, logits),
+                         _log_softmax_op(logits.numpy(), w.head_b.numpy(), self.flat.numpy(),
+                                         self.offsets[j])]
+
+    def run(self, x: np.ndarray) -> None:
+        """Fill the table :attr:`flat` for float32 inputs x (B, T, F)."""
+        self.encoder.run(x)
+        for op in self.ops:
+            op()
 
 
 class PrefixTreeScorer:
     """Prefix-tree scorer bound to one model (reads its weights; never trains).
+
+    Weights are converted once and again after a parameter changes (tracked by data pointer
+    and in-place version counter). Calls are serialised by a lock (plans own shared buffers).
 
     Args:
         model: the topology predictor whose probabilities are computed.
@@ -36,61 +126,85 @@ class PrefixTreeScorer:
 
     def __init__(self, model: TopologyPredictor) -> None:
         self.model = model
-        self._gather_cache: OrderedDict[tuple[Any, ...], Tensor] = OrderedDict()
-        self._fast: dict[str, list[Tensor]] = {}
-        self._fast_key: tuple[tuple[int, int], ...] | None = None
+        self._codes: OrderedDict[tuple[Any, ...], np.ndarray] = OrderedDict()
+        self._last_words: tuple[Any, ...] | None = None
+        self._last_codes = np.zeros((0, 0, 3), dtype=np.int64)
+        self._plans: OrderedDict[tuple[int, bool], _TreePlan] = OrderedDict()
+        self._weights: _Weights | None = None
+        self._weights_key: tuple[tuple[int, int], ...] | None = None
+        self._lock = threading.Lock()
 
     def topology_distribution(self, inputs: ArrayLike, topologies: Sequence[Any]) -> np.ndarray:
         """Probabilities of every word of a list, for a batch of inputs (no dropout, no grad).
 
-        Decoder states are shared between words with a common prefix: step 1 runs on B rows,
-        step 2 on B (V-1) rows (each non-e first token), step j on B (V-1)^(j-1) rows. The LSTM
-        cells are evaluated directly from the weights (recurrent products once per parent state,
-        one sigmoid per gate block); word probabilities are then gathered from the prefix tree.
-
         Args:
             inputs: (B, T, 2n+1) features.
             topologies: W items, each a Topology (with ``.word``) or a sequence of non-zero
-                signed tokens of length <= K (e.g. ``topologies(n, K)``).
+                signed tokens of length <= K (e.g. ``topologies(n, K)``; pass the same tuple
+                again to skip re-reading the words).
 
         Returns:
             (B, W) float32 probabilities, not renormalised: they sum to 1 over the list of all
             words of length <= K.
         """
-        x = self.model._as_inputs(inputs)
-        gather = self._gather_index(topologies)
-        B, W = x.shape[0], gather.numel() // self.model.K
+        x = self._inputs(inputs)
+        codes = self._word_codes(topologies)
+        B, W = x.shape[0], codes.shape[0]
+        out = np.empty((B, W), dtype=np.float32)
         if B == 0:
-            return np.zeros((0, W), dtype=np.float32)
-        with torch.inference_mode():
-            table = self._prefix_tree_logp(x)
-            table = torch.cat([table, table.new_zeros(B, 1)], dim=1)
-            lp = table.index_select(1, gather).view(B, W, self.model.K).sum(-1)
-            return lp.exp_().numpy()
+            return out
+        C = self.model.V - 1
+        with self._lock, torch.inference_mode():
+            w = self._fast_weights()
+            for lo in range(0, B, BLOCK):
+                hi = min(B, lo + BLOCK)
+                xb = x[lo:hi]
+                plan = self._plan(w, hi - lo, self._shared_context(xb))
+                plan.run(xb)
+                gather_words(plan.flat_np, codes, hi - lo, C, plan.offsets_np, out[lo:hi])
+        return out
 
-    def _gather_index(self, topologies: Sequence[Any]) -> Tensor:
-        """(W K,) column indices into the prefix-tree log-prob table for a list of words.
+    def _inputs(self, inputs: ArrayLike) -> np.ndarray:
+        """(B, T, F) C-contiguous float32 numpy inputs, shape checked by the model."""
+        c = self.model.config
+        if (isinstance(inputs, np.ndarray) and inputs.dtype == np.float32 and inputs.ndim == 3
+                and inputs.shape[1:] == (c.n_steps, c.n_features)):
+            return np.ascontiguousarray(inputs)
+        return np.ascontiguousarray(self.model._as_inputs(inputs).detach().cpu().numpy())
 
-        Table layout per input row (see :meth:`_prefix_tree_logp`): step j (0-based) holds
-        C^j prefixes of non-e tokens (C = V-1, row-major over the prefix tokens' indices - 1),
-        each with V log-probs; one extra zero column (index M) pads words shorter than K-1.
-        Results are cached per list of words (LRU of 32).
+    # -- words ------------------------------------------------------------------------------
+    def _word_codes(self, topologies: Sequence[Any]) -> np.ndarray:
+        """(W, K, 3) int64 (level j, prefix p, token v) of each word's K positions, validated.
+
+        Position j of a word counts the token after its first j tokens while the word lasts
+        (its e included when shorter than K); later positions are (-1, 0, 0), the padding.
+        Prefix p is row-major over the prefix tokens' indices - 1 (C = V-1 per token).
+        Cached per word list (LRU); the tuple passed last is recognised without reading it.
         """
+        if isinstance(topologies, tuple) and topologies is self._last_words:
+            return self._last_codes
         try:
             key: tuple[Any, ...] = tuple(getattr(t, "word", t) for t in topologies)
-            cached = self._gather_cache.get(key)
+            hash(key)
         except TypeError:  # unhashable items (lists, arrays): normalise first
             key = tuple(_word_of(t) for t in topologies)
-            cached = self._gather_cache.get(key)
-        if cached is not None:
-            self._gather_cache.move_to_end(key)
-            return cached
-        V, C, K, n = self.model.V, self.model.V - 1, self.model.K, self.model.n
-        offsets = [0]
-        for j in range(K):
-            offsets.append(offsets[-1] + C**j * V)
+        codes = self._codes.get(key)
+        if codes is None:
+            codes = self._make_codes(key)
+            self._codes[key] = codes
+            if len(self._codes) > CACHE:
+                self._codes.popitem(last=False)
+        else:
+            self._codes.move_to_end(key)
+        if isinstance(topologies, tuple):  # immutable: the same object, the same words
+            self._last_words, self._last_codes = topologies, codes
+        return codes
+
+    def _make_codes(self, key: tuple[Any, ...]) -> np.ndarray:
+        C, K, n = self.model.V - 1, self.model.K, self.model.n
         lut = token_index_lut(n)
-        index = np.full((len(key), K), offsets[-1], dtype=np.int64)
+        codes = np.zeros((len(key), K, 3), dtype=np.int64)
+        codes[:, :, 0] = -1
         for w_i, item in enumerate(key):
             w = _word_of(item)
             if len(w) > K:
@@ -101,118 +215,59 @@ class PrefixTreeScorer:
             prefix = 0
             for j in range(min(len(w) + 1, K)):
                 tok = ids[j] if j < len(w) else 0
-                index[w_i, j] = offsets[j] + prefix * V + tok
+                codes[w_i, j] = (j, prefix, tok)
                 if j < len(w):
                     prefix = prefix * C + (ids[j] - 1)
-        result = torch.from_numpy(index.reshape(-1))
-        self._gather_cache[key] = result
-        if len(self._gather_cache) > 32:
-            self._gather_cache.popitem(last=False)
-        return result
+        return codes
 
-    def _fast_weights(self) -> dict[str, list[Tensor]]:
-        """Decoder LSTM weights transposed, gates reordered (i, f, o, g), g rows scaled by -2.
-
-        With that layout one sigmoid covers all gates: tanh(g) = 1 - 2 sigmoid(-2 g). Cached
-        until a parameter changes (tracked by data pointer and in-place version counter).
-        """
+    # -- plans --------------------------------------------------------------------------------
+    def _fast_weights(self) -> _Weights:
+        """The fused weights, rebuilt (and the plans dropped) after a parameter changed."""
         m = self.model
-        params = [*m.decoder.parameters(), *m.embedding.parameters(), *m.head.parameters()]
-        key = tuple((p.data_ptr(), p._version) for p in params)
-        if self._fast_key == key:
-            return self._fast
-        H, L = self.model.config.hidden, self.model.config.layers
-        perm = torch.cat(
-            [torch.arange(0, 2 * H), torch.arange(3 * H, 4 * H), torch.arange(2 * H, 3 * H)]
-        )
-        scale = torch.ones(4 * H)
-        scale[3 * H :] = -2.0
-        out: dict[str, list[Tensor]] = {}
-        with torch.no_grad():
-            dec = self.model.decoder
-            w_ih, w_hh, bias = [], [], []
-            for i in range(L):
-                wi = getattr(dec, f"weight_ih_l{i}")[perm] * scale[:, None]
-                wh = getattr(dec, f"weight_hh_l{i}")[perm] * scale[:, None]
-                b = (getattr(dec, f"bias_ih_l{i}") + getattr(dec, f"bias_hh_l{i}"))[perm]
-                w_ih.append(wi.t().contiguous())
-                w_hh.append(wh.t().contiguous())
-                bias.append((b * scale).contiguous())
-            out["dec_ih"], out["dec_hh"], out["dec_b"] = w_ih, w_hh, bias
-            tok = torch.addmm(out["dec_b"][0], self.model.embedding.weight, out["dec_ih"][0])
-            out["dec_tok"] = [tok.contiguous()]  # (V+1, 4H) layer-0 input part incl. bias
-            out["head_w"] = [self.model.head.weight.t().contiguous()]
-            out["head_b"] = [self.model.head.bias.detach().clone()]
-        self._fast, self._fast_key = out, key
-        return out
+        params = (*m.encoder._parameters.values(), *m.decoder._parameters.values(),
+                  m.embedding.weight, m.head.weight, m.head.bias)
+        key = tuple((p.data_ptr(), p._version) for p in params if p is not None)
+        if self._weights is None or self._weights_key != key:
+            self._weights, self._weights_key = _Weights(m), key
+            self._plans.clear()
+        return self._weights
 
-    @staticmethod
-    def _cell(gates: Tensor, c_prev: Tensor | None, H: int) -> tuple[Tensor, Tensor]:
-        """LSTM cell from gate pre-activations laid out (i, f, o, -2 g) (overwritten).
+    def _plan(self, w: _Weights, B: int, shared: bool) -> _TreePlan:
+        pkey = (B, shared)
+        plan = self._plans.get(pkey)
+        if plan is None:
+            c = self.model.config
+            plan = _TreePlan(w, B, self.model.V, self.model.K, c.n_steps, c.n_features, c.T_p,
+                             shared)
+            self._plans[pkey] = plan
+            if len(self._plans) > CACHE:
+                self._plans.popitem(last=False)
+        else:
+            self._plans.move_to_end(pkey)
+        return plan
 
-        Args:
-            gates: (..., 4H) pre-activations.
-            c_prev: previous cell state broadcastable to (..., H), or None for zeros.
-            H: hidden size.
+    def _shared_context(self, x: np.ndarray) -> bool:
+        """True when every row has row 0's context steps (an action model's candidate actions)."""
+        tp = self.model.config.T_p
+        return bool(self.model.config.with_action and x.shape[0] > 1
+                    and np.array_equal(x[:, :tp], np.broadcast_to(x[:1, :tp], x[:, :tp].shape)))
 
-        Returns:
-            (h, c), each (..., H).
-        """
-        s = torch.sigmoid_(gates)
-        i, f, o, sg = s[..., :H], s[..., H : 2 * H], s[..., 2 * H : 3 * H], s[..., 3 * H :]
-        c = torch.addcmul(i, i, sg, value=-2.0)  # i tanh(g)
-        if c_prev is not None:
-            c = torch.addcmul(c, f, c_prev)
-        sc = torch.sigmoid_(torch.mul(c, -2.0))
-        return torch.addcmul(o, o, sc, value=-2.0), c  # o tanh(c)
+    def _row_gather_index(self, topologies: Sequence[Any]) -> Tensor:
+        """(W K,) column indices into a per-row table (B, M + 1) of the same levels: level j
+        holds C^j prefixes x V tokens, prefix-major, after level j-1; column M is the 0 pad.
+        (The layout of :mod:`~scn_mujoco.training.plain_tree`.)"""
+        codes = self._word_codes(topologies)
+        V, C, K = self.model.V, self.model.V - 1, self.model.K
+        offsets = np.cumsum([0] + [C**j * V for j in range(K)])
+        j, p, v = codes[:, :, 0], codes[:, :, 1], codes[:, :, 2]
+        jj = np.maximum(j, 0)
+        index = np.where(j >= 0, offsets[jj] + p * V + v, offsets[-1])
+        return torch.from_numpy(np.ascontiguousarray(index.reshape(-1), dtype=np.int64))
 
-    def _encode_shared_context(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Encoder final (h, c), each (L, B, H).
 
-        When every row has the same context (the planner scoring candidate actions in one
-        scene), the T_p context steps run once on one row and only the action steps on B rows.
-        """
-        B, tp = x.shape[0], self.model.config.T_p
-        if (
-            self.model.config.with_action
-            and B > 1
-            and torch.equal(x[:, :tp], x[:1, :tp].expand_as(x[:, :tp]))
-        ):
-            _, (h, c) = self.model.encoder(x[:1, :tp])
-            state = (h.expand(-1, B, -1).contiguous(), c.expand(-1, B, -1).contiguous())
-            _, (h, c) = self.model.encoder(x[:, tp:], state)
-            return h, c
-        _, (h, c) = self.model.encoder(x)
-        return h, c
+def _mm(a: Tensor, b: Tensor, out: Tensor) -> Op:
+    return lambda: torch.mm(a, b, out=out)
 
-    def _prefix_tree_logp(self, x: Tensor) -> Tensor:
-        """(B, M) log-probs of every token after every non-e prefix of length < K,
-        M = sum_j (V-1)^j V, prefix-major per row (see :meth:`_gather_index`)."""
-        w = self._fast_weights()
-        H, L, V, B = self.model.config.hidden, self.model.config.layers, self.model.V, x.shape[0]
-        was_training = self.model.encoder.training
-        self.model.encoder.eval()  # no dropout between the encoder's layers at inference
-        try:
-            h0, c0 = self._encode_shared_context(x)
-        finally:
-            self.model.encoder.train(was_training)
-        hs, cs = list(h0.unbind(0)), list(c0.unbind(0))
-        tok = w["dec_tok"][0]
-        parts = []
-        for j in range(self.model.K):
-            child = tok[V : V + 1] if j == 0 else tok[1:V]  # start token, then non-e tokens
-            n_child = child.shape[0]
-            inp = x  # replaced by layer 0's output
-            for i in range(L):
-                if i == 0:  # child holds the input part and the bias
-                    rec = torch.mm(hs[i], w["dec_hh"][i]).unsqueeze(1)  # (P, 1, 4H) shared
-                    gates = rec + child.unsqueeze(0)
-                else:  # bias added on the P parent rows, not on the P C child rows
-                    rec = torch.addmm(w["dec_b"][i], hs[i], w["dec_hh"][i]).unsqueeze(1)
-                    gates = torch.mm(inp, w["dec_ih"][i]).view(-1, n_child, 4 * H).add_(rec)
-                h, c = self._cell(gates, cs[i].unsqueeze(1), H)
-                hs[i], cs[i] = h.reshape(-1, H), c.reshape(-1, H)
-                inp = hs[i]
-            logits = torch.addmm(w["head_b"][0], inp, w["head_w"][0])
-            parts.append(torch.log_softmax(logits, dim=-1).view(B, -1))
-        return torch.cat(parts, dim=1)
+
+def _log_softmax_op(logits: np.ndarray, bias: np.ndarray, flat: np.ndarray, offset: int) -> Op:
+    return lambda: log_softmax_columns(logits, bias, flat, offset)
