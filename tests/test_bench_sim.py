@@ -88,3 +88,20 @@ def test_bench_dataset_report(tmp_path: Path) -> None:
     r = rep["generation"]["ratio"]
     assert 0 < r["min"] <= r["median"] <= r["max"] and len(rep["generation"]["ratios"]) == 3
     assert 50 < rep["worker_peak_rss_mb"] < 2000 and rep["control_steps"] > 6
+
+
+def test_bench_planner_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "bench_planner.json"
+    assert main(["bench", "planner", "--agents", "2", "--episodes", "1", "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())["agents"]["2"]
+    fig = rep["figures"]["decision"]
+    r = fig["ratio"]
+    assert 0 < r["min"] <= r["median"] <= r["max"] and len(fig["ratios"]) == 3
+    assert rep["decisions"] > 10 and rep["scn_arrived_share"] == 1.0
+    assert 0 < rep["median_ms"]["min"] <= rep["median_ms"]["max"] <= rep["p95_ms"]["max"]
+    shares = rep["share_of_decision"]
+    assert 0 < shares["model_call"]["median"] < 1 and 0 < shares["collision_query"]["median"] < 1
+    text = capsys.readouterr().out
+    assert "of the plain nn.LSTM prefix tree's model call alone (min / median / max" in text
+    assert main(["bench", "planner", "--repeats", "2", "--json", ""]) == 2
+    assert main(["bench", "planner", "--checkpoint", "x.safetensors", "--json", ""]) == 2
