@@ -9,16 +9,19 @@ x264's own thread count.
 Render and encode overlap: the pipe to ffmpeg is enlarged to hold whole frames (Linux
 ``F_SETPIPE_SZ``, up to ``/proc/sys/fs/pipe-max-size``), so writing a frame returns as soon as it
 is in the pipe and the next frame renders while ffmpeg converts and encodes the last one.
-A finished file is re-opened and its frames counted (:func:`verify_video`) before the caller
-renames it into place.
+A finished file is re-opened and its frames counted from its index (:func:`verify_video`,
+:func:`mp4_frame_count`) before the caller renames it into place.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
 import re
+import struct
 import subprocess
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
 
@@ -177,20 +180,97 @@ class H264Writer:
             self.abort()
 
 
+def _boxes(buf: mmap.mmap, start: int, end: int) -> Iterator[tuple[bytes, int, int]]:
+    """The ISO-BMFF boxes tiling ``buf[start:end]``: (type, payload start, box end) each.
+
+    Raises:
+        ValueError: a box header or body runs past ``end`` (a truncated file).
+    """
+    pos = start
+    while pos < end:
+        if end - pos < 8:
+            raise ValueError(f"a truncated box header at byte {pos}")
+        size, kind = struct.unpack_from(">I4s", buf, pos)
+        head = 8
+        if size == 1:  # 64-bit size follows
+            if end - pos < 16:
+                raise ValueError(f"a truncated box header at byte {pos}")
+            size, head = struct.unpack_from(">Q", buf, pos + 8)[0], 16
+        elif size == 0:  # to the end
+            size = end - pos
+        if size < head or pos + size > end:
+            raise ValueError(f"box {kind.decode('latin-1')!r} at byte {pos} runs past the end")
+        yield kind, pos + head, pos + size
+        pos += size
+
+
+def _child(buf: mmap.mmap, start: int, end: int, kind: bytes) -> tuple[int, int]:
+    for k, a, b in _boxes(buf, start, end):
+        if k == kind:
+            return a, b
+    raise ValueError(f"no {kind.decode()} box")
+
+
+def mp4_frame_count(path: str | Path) -> int:
+    """Frames of the video track of an mp4, read from its index; checks the file is complete.
+
+    The file's top-level boxes must tile it exactly, with an ``mdat`` (the frames) and a
+    ``moov`` (the index) box; the count is the video track's ``stsz`` sample count, and every
+    chunk offset of its ``stco``/``co64`` table must point inside the ``mdat`` box. A file cut
+    short by a full disk fails one of these. No decoding and no extra process.
+
+    Raises:
+        ValueError: the file is not a complete mp4 with a video track.
+        OSError: it cannot be read.
+    """
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size == 0:
+            raise ValueError("the file is empty")
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            top = {k: (a, b) for k, a, b in _boxes(buf, 0, size)}
+            if b"mdat" not in top or b"moov" not in top:
+                raise ValueError("no mdat (frames) or moov (index) box: the file is cut short")
+            mdat_start, mdat_end = top[b"mdat"]
+            for kind, a, b in _boxes(buf, *top[b"moov"]):
+                if kind != b"trak":
+                    continue
+                mdia = _child(buf, a, b, b"mdia")
+                hdlr, _ = _child(buf, *mdia, b"hdlr")
+                if bytes(buf[hdlr + 8 : hdlr + 12]) != b"vide":
+                    continue
+                stbl = _child(buf, *_child(buf, *mdia, b"minf"), b"stbl")
+                stsz, _ = _child(buf, *stbl, b"stsz")
+                (count,) = struct.unpack_from(">I", buf, stsz + 8)
+                table = {k: (x, y) for k, x, y in _boxes(buf, *stbl)}
+                if b"stco" in table:
+                    x, y = table[b"stco"]
+                    n = struct.unpack_from(">I", buf, x + 4)[0]
+                    offsets = struct.unpack_from(f">{n}I", buf, x + 8) if n else ()
+                elif b"co64" in table:
+                    x, y = table[b"co64"]
+                    n = struct.unpack_from(">I", buf, x + 4)[0]
+                    offsets = struct.unpack_from(f">{n}Q", buf, x + 8) if n else ()
+                else:
+                    raise ValueError("no chunk offset table")
+                if any(not mdat_start <= o < mdat_end for o in offsets):
+                    raise ValueError("a chunk of frames lies outside the mdat box")
+                return int(count)
+            raise ValueError("no video track")
+
+
 def verify_video(tmp: Path, path: Path, frames: int) -> None:
     """Re-open the finished temporary mp4 and check its frame count before it is renamed.
 
     A full disk can end an mp4 without its index ("moov atom not found"): ffmpeg does not
-    always report it, so the file is read back (stream copy, no decoding). Raises RenderError
-    naming ``path``.
+    always report it, so the file is read back (:func:`mp4_frame_count`: its index parsed, its
+    boxes checked to be complete). Raises RenderError naming ``path``.
     """
-    import imageio_ffmpeg
-
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())
     try:
-        counted, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp))
-    except (RuntimeError, OSError, ValueError) as exc:
+        counted = mp4_frame_count(tmp)
+    except (OSError, ValueError, struct.error) as exc:
         raise RenderError(f"cannot write video {path}: the written file does not play back"
                           f" ({first_line(exc)}){free_space_hint(path)}") from None
     if counted != frames:

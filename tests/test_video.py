@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from scn_mujoco.errors import RenderError
-from scn_mujoco.video import H264Writer, verify_video
+from scn_mujoco.video import H264Writer, mp4_frame_count, verify_video
 
 W, H = 64, 48
 
@@ -62,3 +62,19 @@ def test_ffmpeg_failure_is_one_line_naming_the_path(tmp_path: Path) -> None:
     msg = str(info.value)
     assert msg.startswith("cannot write video out/v.mp4: ") and "\n" not in msg
     assert not target.exists()
+
+
+def test_frame_count_from_the_index_matches_ffmpeg_and_cut_files_fail(tmp_path: Path) -> None:
+    import imageio_ffmpeg
+
+    path = tmp_path / "v.mp4"
+    with H264Writer(path, (W, H), 25.0) as writer:
+        for f in frames(9):
+            writer.write(f)
+    assert mp4_frame_count(path) == 9 == imageio_ffmpeg.count_frames_and_secs(str(path))[0]
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    for keep in (len(data) - 1, len(data) - 200, len(data) // 2, 9, 0):
+        cut.write_bytes(data[:keep])
+        with pytest.raises(RenderError, match="does not play back"):
+            verify_video(cut, Path("out/v.mp4"), 9)
