@@ -18,7 +18,8 @@ def test_bench_render_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
     rep = json.loads(out.read_text())
     assert rep["overlays"] == ["ArrivedDimming", "Trails", "Labels"]
     assert rep["control_steps"] == 3 and rep["frames"] == 6 and rep["size"] == "320x240"
-    for fig in (rep["overlay_renderer"], rep["video"]["write_video"]):
+    for fig in (rep["overlay_renderer"], rep["video"]["write_video"],
+                rep["cpu_time"]["overlay_renderer"], rep["video"]["cpu_time"]["write_video"]):
         r = fig["ratio"]
         assert 0 < r["min"] <= r["median"] <= r["max"] and len(fig["ratios"]) == 3
     assert rep["overlay_geoms_per_frame"] > 3  # labels (3) and trails were added

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -151,3 +152,15 @@ def test_arrived_agents_are_dimmed(run) -> None:
     assert near(dim, c1).sum() == near(lit, c1).sum()  # agent 1 has not arrived
     faded = 0.45 * np.asarray(c0[:3]) + 0.55 * np.array([0.9, 0.9, 0.87])
     assert near(dim, faded, 40).sum() > near(lit, faded, 40).sum()
+
+
+def test_readme_overlay_snippet_runs() -> None:
+    """The README's user overlay, executed as written there: its ring is in the frame."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    start = text.index("```python\n# my_overlay_readme.py")
+    code = text[start + len("```python\n"): text.index("```", start + 10)]
+    namespace: dict = {"__name__": "readme_overlay"}
+    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102  (the README's own code)
+    frame = namespace["frame"].astype(float)
+    assert frame.shape == (480, 640, 3)
+    assert near(frame, np.array([1.0, 0.0, 1.0]), 60).sum() >= 100

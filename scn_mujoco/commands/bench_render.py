@@ -14,12 +14,16 @@ Workload: one seeded social-force episode (atrium, 4 agents, seed 0 by default),
 * **write_video** (subject): frames per wall second of the whole call, end to end (replay
   set-up, rendering, H.264 encoding in ffmpeg, the read-back check, the rename), against the
   bare renderer rendering the same frames just before it, each repeat.
+
+Every ratio is also given per CPU second (this process's threads, llvmpipe's included, and its
+ffmpeg children): on a loaded machine that figure moves less than the wall-clock one.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import tempfile
 import time
@@ -62,8 +66,8 @@ def add_parser(bsub: argparse._SubParsersAction) -> None:
                    help="control steps of the episode at most (default 60; 25 frames each 5)")
     p.add_argument("--size", default="640x480", help="frame size WxH (default 640x480)")
     p.add_argument("--camera", default="top", choices=("top", "perspective"))
-    p.add_argument("--frames", type=int, default=300,
-                   help="frames per side per repeat for the renderer ratio (default 300;"
+    p.add_argument("--frames", type=int, default=200,
+                   help="frames per side per repeat for the renderer ratio (default 200;"
                    " the episode's frame times, cycled)")
     p.add_argument("--block", type=int, default=10,
                    help="frames per interleaved block (default 10)")
@@ -103,11 +107,19 @@ class BareRenderer:
         self.renderer.close()
 
 
-def _timed(render, times: np.ndarray) -> float:  # noqa: ANN001
-    t0 = time.perf_counter()
+def _cpu_s() -> float:
+    """CPU seconds of this process (all its threads: llvmpipe renders on several) and of its
+    finished children (ffmpeg)."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
+def _timed(render, times: np.ndarray) -> tuple[float, float]:  # noqa: ANN001
+    """(wall seconds, CPU seconds) of rendering ``times`` with ``render(t)``."""
+    c0, t0 = _cpu_s(), time.perf_counter()
     for t in times:
         render(float(t))
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu_s() - c0
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -138,38 +150,51 @@ def bench_render(args: argparse.Namespace) -> int:
     video_times = frame_times(traj.n_steps, traj.dt, 25.0)
     times = np.resize(video_times, args.frames)
     blocks = [times[i : i + args.block] for i in range(0, len(times), args.block)]
-    rates: dict[str, list[float]] = {"bare_renderer": [], "overlay_renderer": []}
+    names = ("bare_renderer", "overlay_renderer")
+    rates: dict[str, list[float]] = {k: [] for k in names}
+    cpu_rates: dict[str, list[float]] = {k: [] for k in names}
     overlay_us: list[float] = []
     added: list[float] = []
     video_rates: dict[str, list[float]] = {"bare_renderer": [], "write_video": []}
+    video_cpu: dict[str, list[float]] = {"bare_renderer": [], "write_video": []}
     with Replay(traj, world, width=width, height=height, camera=args.camera) as replay:
         bare = BareRenderer(replay)
         try:
             bare.render(0.0), replay.render(0.0)  # warm-up: shaders, first allocations
             for _ in range(args.repeats):
-                spent = {"bare_renderer": 0.0, "overlay_renderer": 0.0}
+                wall = dict.fromkeys(names, 0.0)
+                cpu = dict.fromkeys(names, 0.0)
                 for block in blocks:
-                    spent["bare_renderer"] += _timed(bare.render, block)
-                    spent["overlay_renderer"] += _timed(replay.render, block)
-                for name, s in spent.items():
-                    rates[name].append(len(times) / s)
+                    for name, fn in (("bare_renderer", bare.render),
+                                     ("overlay_renderer", replay.render)):
+                        w, c = _timed(fn, block)
+                        wall[name] += w
+                        cpu[name] += c
+                for name in names:
+                    rates[name].append(len(times) / wall[name])
+                    cpu_rates[name].append(len(times) / max(cpu[name], 1e-9))
                 us, geoms = _overlay_cost(replay, times)
                 overlay_us.append(us)
                 added.append(geoms)
             with tempfile.TemporaryDirectory(prefix="scn-bench-render-") as tmp:
                 for _ in range(args.repeats):
-                    video_rates["bare_renderer"].append(
-                        len(video_times) / _timed(bare.render, video_times))
-                    t0 = time.perf_counter()
+                    w, c = _timed(bare.render, video_times)
+                    video_rates["bare_renderer"].append(len(video_times) / w)
+                    video_cpu["bare_renderer"].append(len(video_times) / max(c, 1e-9))
+                    c0, t0 = _cpu_s(), time.perf_counter()
                     stats = write_video(traj, world, Path(tmp) / "bench.mp4", width=width,
                                         height=height, camera=args.camera, fps=25.0,
                                         progress=False)
-                    video_rates["write_video"].append(stats["frames"] / (time.perf_counter() - t0))
+                    w, c = time.perf_counter() - t0, _cpu_s() - c0
+                    video_rates["write_video"].append(stats["frames"] / w)
+                    video_cpu["write_video"].append(stats["frames"] / max(c, 1e-9))
                     video_bytes = (Path(tmp) / "bench.mp4").stat().st_size
         finally:
             bare.close()
     fig = ratio_figures(rates, "bare_renderer")
+    cfig = ratio_figures(cpu_rates, "bare_renderer")
     vfig = ratio_figures(video_rates, "bare_renderer")
+    vcfig = ratio_figures(video_cpu, "bare_renderer")
     out = {
         "arena": args.arena, "agents": args.agents, "seed": args.seed,
         "control_steps": traj.n_steps, "size": f"{width}x{height}", "camera": args.camera,
@@ -177,12 +202,15 @@ def bench_render(args: argparse.Namespace) -> int:
         "limit": "bare mujoco.Renderer of the replay's model, same poses, no overlays",
         "overlays": [type(o).__name__ for o in replay.overlays],
         **fig,
+        "cpu_time": {"note": "the same runs as ratios of frames per CPU second (this process's"
+                     " threads and its ffmpeg children), less sensitive to other load", **cfig},
         "overlay_python_us_per_frame": spread(overlay_us),
         "overlay_geoms_per_frame": statistics.mean(added),
         "video": {"frames": len(video_times), "fps": 25.0, "bytes": video_bytes,
                   "encoder": {"codec": "libx264", "preset": DEFAULT_PRESET, "crf": DEFAULT_CRF,
                               "pix_fmt": "yuv420p"},
-                  "write_video_frames_per_s": spread(video_rates["write_video"]), **vfig},
+                  "write_video_frames_per_s": spread(video_rates["write_video"]), **vfig,
+                  "cpu_time": vcfig},
     }
     print(f"render: {args.arena}, {args.agents} social-force agents, seed {args.seed}"
           f" ({traj.n_steps} control steps), {width}x{height} {args.camera} camera,"
@@ -192,6 +220,9 @@ def bench_render(args: argparse.Namespace) -> int:
           " frames/s")
     print(ratio_line("overlay renderer (dimming, trails, labels)", fig["overlay_renderer"],
                      "the bare renderer"))
+    r = cfig["overlay_renderer"]["ratio"]
+    print(f"    per CPU second: {r['min']:.2f} / {r['median']:.2f} / {r['max']:.2f}"
+          " of the bare renderer")
     o = out["overlay_python_us_per_frame"]
     print(f"  overlays' Python: {o['min']:.0f} / {o['median']:.0f} / {o['max']:.0f} us a frame"
           f" (min / median / max), {out['overlay_geoms_per_frame']:.1f} geoms added a frame")
@@ -199,6 +230,9 @@ def bench_render(args: argparse.Namespace) -> int:
     print(ratio_line(f"write_video, {len(video_times)} frames end to end (H.264 {DEFAULT_PRESET}"
                      f" crf {DEFAULT_CRF})", vfig["write_video"], "the bare renderer")
           + f"; {w['min']:.1f} / {w['median']:.1f} / {w['max']:.1f} frames/s")
+    r = vcfig["write_video"]["ratio"]
+    print(f"    per CPU second (ffmpeg included): {r['min']:.2f} / {r['median']:.2f} /"
+          f" {r['max']:.2f} of the bare renderer")
     write_report(args.json or None, out)
     return 0
 
