@@ -95,6 +95,8 @@ class ArrivedDimming:
         #: Sim time [s] each agent arrived, (n,); inf for never.
         self.arrival_t = np.where(steps >= 0, steps * traj.dt, np.inf)
         self.fade = float(fade)
+        self._when = [float(x) for x in self.arrival_t]
+        self._first = min(self._when, default=np.inf)
         self._geom_agent = np.asarray(replay.world.index.geom_agent)
         self._target = np.asarray(TRAIL_FADE[:3], dtype=np.float32)
         self._ngeom = -1
@@ -115,14 +117,14 @@ class ArrivedDimming:
         self._rows, self._ngeom = rows, scene.ngeom
 
     def __call__(self, scene: mujoco.MjvScene, t: float) -> None:
-        arrived = self.arrival_t <= t + 1e-9
-        if not arrived.any():
+        now = t + 1e-9
+        if now < self._first:  # nobody has arrived yet
             return
         if scene.ngeom != self._ngeom:
             self._index(scene)
-        geoms = scene.geoms
+        geoms, when = scene.geoms, self._when
         for g, agent, dim in self._rows:
-            if arrived[agent]:
+            if when[agent] <= now:
                 geoms[g].rgba[:] = dim
 
 
@@ -191,6 +193,11 @@ class Trails:
         self._size = np.empty(3)  # the partial segment's size, rewritten each frame
         self._size[:2] = self.width_px
         self._kind = int(mujoco.mjtGeom.mjGEOM_LINE)
+        # Per-frame lookups as Python objects: no numpy view or scalar made while drawing.
+        self._colour_rows = [[self.rgba[i, s] for s in range(self.steps + 1)]
+                             for i in range(self.rgba.shape[0])]
+        self._length_list = self.length.tolist()
+        self._extent_list = self._extent.tolist()
 
     def __call__(self, scene: mujoco.MjvScene, t: float) -> None:
         s_now = min(max(t / self._dt, 0.0), float(self._last))
@@ -199,14 +206,15 @@ class Trails:
         n_whole = k_now - k0
         # The current segment drawn up to the posed position: its share ``alpha`` of segment k.
         alpha = s_now - k_now if k_now < self._last else 0.0
-        init, kind, rgba, segments = mujoco.mjv_initGeom, self._kind, self.rgba, self._segments
+        init, kind, segments = mujoco.mjv_initGeom, self._kind, self._segments
         geoms, maxgeom = scene.geoms, scene.maxgeom
         partial = self._size
+        window = segments[k0:k_now]
+        current = segments[k_now] if alpha > 0.0 else None
         n = scene.ngeom
-        for i in range(rgba.shape[0]):
-            colours = rgba[i]
-            for s in range(n_whole):
-                seg = segments[k0 + s][i]
+        for i, colours in enumerate(self._colour_rows):
+            for s, step in enumerate(window):
+                seg = step[i]
                 if seg is None:
                     continue
                 if n >= maxgeom:
@@ -214,11 +222,11 @@ class Trails:
                     return
                 init(geoms[n], kind, seg[0], seg[1], seg[2], colours[s])
                 n += 1
-            if alpha > 0.0 and alpha * self._extent[k_now, i] >= MIN_SEGMENT:
+            if current is not None and alpha * self._extent_list[k_now][i] >= MIN_SEGMENT:
                 if n >= maxgeom:
                     break
-                seg = segments[k_now][i]
-                partial[2] = alpha * self.length[k_now, i]
+                seg = current[i]
+                partial[2] = alpha * self._length_list[k_now][i]
                 init(geoms[n], kind, partial, seg[1], seg[2], colours[n_whole])
                 n += 1
         scene.ngeom = n
@@ -227,8 +235,9 @@ class Trails:
 class Labels:
     """Each agent's index and policy beside it, and the sim time in the frame's top-left corner.
 
-    The agent labels float 0.35 m above the highest agent body, offset (+0.3, +0.2) m from its
-    posed position; the time stamp sits in the camera frame, 2 m in front of the camera.
+    The agent labels float 0.35 m above the highest agent body (as the replay's data holds it
+    when the overlay is made: bases move in the plane), offset (+0.3, +0.2) m from the posed
+    position; the time stamp sits in the camera frame, 2 m in front of the camera.
 
     Args:
         replay: the replay whose policies, posed positions, camera and frame size it reads.
@@ -239,8 +248,13 @@ class Labels:
         self.names = [f"{i} {p}" for i, p in enumerate(replay.traj.policies)]
         self._rgba = np.asarray(LABEL_RGBA, dtype=np.float32)
         self._kind = int(mujoco.mjtGeom.mjGEOM_LABEL)
-        self._bodies = np.asarray(replay.world.index.body)
-        self._pos = np.zeros((len(self.names), 3))
+        # Label height: above the highest agent body (bases move in the plane only, so their
+        # height is that of the replay's data as made).
+        z = float(np.max(replay.data.xpos[np.asarray(replay.world.index.body), 2])) + 0.35
+        self._pos = np.full((len(self.names), 3), z)
+        self._pos_xy = self._pos[:, :2]
+        self._offset = np.array([0.3, 0.2])
+        self._rows = list(self._pos)
         m, cam = replay.model, replay.camera_id
         self._fixed_camera = int(m.cam_bodyid[cam]) == 0
         self._corner: np.ndarray | None = None
@@ -269,14 +283,10 @@ class Labels:
             return
         init(geom, kind, _ZERO, corner, _EYE, rgba)
         geom.label = f"t = {t:.1f} s"
-        pos = self._pos
-        pos[:, :2] = rp.xy
-        pos[:, 0] += 0.3
-        pos[:, 1] += 0.2
-        pos[:, 2] = rp.data.xpos[self._bodies, 2].max() + 0.35
-        for i, name in enumerate(self.names):
+        np.add(rp.xy, self._offset, out=self._pos_xy)
+        for row, name in zip(self._rows, self.names, strict=True):
             geom = add_geom(scene)
             if geom is None:
                 return
-            init(geom, kind, _ZERO, pos[i], _EYE, rgba)
+            init(geom, kind, _ZERO, row, _EYE, rgba)
             geom.label = name
