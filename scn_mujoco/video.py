@@ -2,9 +2,9 @@
 
 ffmpeg is imageio-ffmpeg's binary (there is no system ffmpeg). Encoder settings: libx264,
 preset :data:`DEFAULT_PRESET` (``veryfast``: at CRF 15 its files of our top-down scenes are as
-small as the default ``medium``'s at 40 % less encoding time), CRF :data:`DEFAULT_CRF` (15, what
-imageio's ``quality=7`` gave before), ``yuv420p`` so that every player opens the file, and
-x264's own thread count.
+small as the default ``medium``'s for ~35 % less encoding CPU) with :data:`X264_PARAMS`, CRF
+:data:`DEFAULT_CRF` (15, what imageio's ``quality=7`` gave before), ``yuv420p`` so that every
+player opens the file, and x264's own thread count.
 
 Render and encode overlap: the pipe to ffmpeg is enlarged to hold whole frames (Linux
 ``F_SETPIPE_SZ``, up to ``/proc/sys/fs/pipe-max-size``), so writing a frame returns as soon as it
@@ -32,6 +32,10 @@ from scn_mujoco.errors import RenderError
 #: x264 preset (speed / compression trade-off) and constant-rate factor (quality, lower = better).
 DEFAULT_PRESET = "veryfast"
 DEFAULT_CRF = 15
+#: x264 options on top of the preset: diamond motion search, the fastest sub-pixel refinement
+#: and a 5-frame rate-control look-ahead take ~10 % less encoding CPU than plain ``veryfast``
+#: for a file 2 % larger (our scenes: a still floor, small moving discs and lines).
+X264_PARAMS = "me=dia:subme=1:rc-lookahead=5"
 #: Seconds ffmpeg may take to finish the file after its input ends.
 FINISH_TIMEOUT_S = 120.0
 
@@ -83,7 +87,8 @@ class H264Writer:
         size: (width, height) [px], both even (yuv420p).
         fps: frames per second of the video.
         name: the path to name in error messages (the final one; default ``path``).
-        preset, crf: x264 settings (see :data:`DEFAULT_PRESET`, :data:`DEFAULT_CRF`).
+        preset, crf, x264_params: x264 settings (see :data:`DEFAULT_PRESET`,
+            :data:`DEFAULT_CRF`, :data:`X264_PARAMS`; "" for none).
 
     Raises:
         RenderError: ffmpeg cannot be started, or fails while writing (the message names
@@ -92,7 +97,7 @@ class H264Writer:
 
     def __init__(self, path: str | Path, size: tuple[int, int], fps: float, *,
                  name: str | Path | None = None, preset: str = DEFAULT_PRESET,
-                 crf: int = DEFAULT_CRF) -> None:
+                 crf: int = DEFAULT_CRF, x264_params: str = X264_PARAMS) -> None:
         import imageio_ffmpeg
 
         w, h = (int(v) for v in size)
@@ -109,6 +114,7 @@ class H264Writer:
             "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", f"{float(fps):.6g}",
             "-i", "pipe:0", "-an",
             "-c:v", "libx264", "-preset", preset, "-crf", str(int(crf)), "-pix_fmt", "yuv420p",
+            *(["-x264-params", x264_params] if x264_params else []),
             "-f", "mp4", str(path),
         ]
         self._err = tempfile.TemporaryFile()

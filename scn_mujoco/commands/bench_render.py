@@ -46,7 +46,7 @@ from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import scenario_from_seed
 from scn_mujoco.trajectory import Trajectory
 from scn_mujoco.validation import check_count, check_output_file, check_seed
-from scn_mujoco.video import DEFAULT_CRF, DEFAULT_PRESET
+from scn_mujoco.video import DEFAULT_CRF, DEFAULT_PRESET, X264_PARAMS
 from scn_mujoco.world import World
 
 #: Bounds on the options (the run stays short and its frames fit in memory).
@@ -208,7 +208,7 @@ def bench_render(args: argparse.Namespace) -> int:
         "overlay_geoms_per_frame": statistics.mean(added),
         "video": {"frames": len(video_times), "fps": 25.0, "bytes": video_bytes,
                   "encoder": {"codec": "libx264", "preset": DEFAULT_PRESET, "crf": DEFAULT_CRF,
-                              "pix_fmt": "yuv420p"},
+                              "x264_params": X264_PARAMS, "pix_fmt": "yuv420p"},
                   "write_video_frames_per_s": spread(video_rates["write_video"]), **vfig,
                   "cpu_time": vcfig},
     }
