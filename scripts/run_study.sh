@@ -14,11 +14,17 @@
 # committed (about 40 MB per folder); report.json and samples.npz hold every per-scenario number.
 # Extra arguments are passed to every command, e.g. `scripts/run_study.sh --workers 2`.
 # `scripts/run_study.sh --workers 2 --dry-run` prints the measured cost estimate of each command.
+# Environment (defaults: the full committed study): SEEDS="0 2017", AGENTS=3,4, LAMBDA=1 (0 skips
+# the lambda sweep), TAG="" (appended to every folder name, e.g. a partial rerun after some of the
+# checkpoints were retrained: AGENTS=4 SEEDS=0 LAMBDA=0 TAG=_retrained_n4).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 CLI=.venv/bin/scn-mujoco
-SEEDS=(0 2017)
+read -r -a SEEDS <<< "${SEEDS:-0 2017}"
+AGENTS=${AGENTS:-3,4}
+LAMBDA=${LAMBDA:-1}
+TAG=${TAG:-}
 SCENARIOS=200
 LAMBDAS=0,0.2,0.4,0.6,0.8,1
 
@@ -27,14 +33,14 @@ for seed in "${SEEDS[@]}"; do
   if [ "$seed" != 0 ]; then suffix="_seed${seed}"; fi
   for arena in atrium hallway; do
     echo "== $(date -u +%H:%M:%S) ${arena} seed ${seed}" >&2
-    "$CLI" evaluate --agents 3,4 --scenarios "$SCENARIOS" --arena "$arena" --seed "$seed" \
-      --planner scn,straight --arrived leave,stay --out "reports/study_${arena}${suffix}" "$@"
+    "$CLI" evaluate --agents "$AGENTS" --scenarios "$SCENARIOS" --arena "$arena" --seed "$seed" \
+      --planner scn,straight --arrived leave,stay --out "reports/study_${arena}${TAG}${suffix}" "$@"
   done
-  if [ "$seed" = 0 ]; then
+  if [ "$seed" = 0 ] && [ "$LAMBDA" != 0 ]; then
     echo "== $(date -u +%H:%M:%S) lambda sweep seed ${seed}" >&2
     "$CLI" evaluate --agents 4 --scenarios "$SCENARIOS" --arena atrium --seed "$seed" \
       --planner scn,straight --lambda "$LAMBDAS" --arrived stay \
-      --out reports/study_atrium_lambda "$@"
+      --out "reports/study_atrium_lambda${TAG}" "$@"
   fi
 done
 echo "== $(date -u +%H:%M:%S) done" >&2

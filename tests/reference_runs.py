@@ -3,7 +3,9 @@
 They were recorded before the run assembly was refactored (RunConfig / build_episode, the shared
 Recorder, the policy registry); ``tests/test_reference.py`` checks that the current code still
 produces them bit for bit. Regenerate only on purpose (a deliberate change of the physics or a
-policy), with ``python tests/reference_runs.py``.
+policy), with ``python tests/reference_runs.py``. The two SCN references were re-recorded
+(and only they) when the shipped n = 4 checkpoints were retrained (issue 11): they depend on the
+model's weights.
 """
 
 from __future__ import annotations
