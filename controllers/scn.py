@@ -226,7 +226,8 @@ class SCNPlanner:
             probs = self.score(self.context(obs.history), paths[free])
             H[free] = -(probs * np.log(np.maximum(probs, 1e-12))).sum(axis=1)  # probs <= 1
             cost[free] = utility_cost(E[free], H[free], self.lam, self.e_scale)
-            best = int(np.nanargmin(cost))
+            candidates = np.flatnonzero(free)
+            best = int(candidates[np.argmin(cost[candidates])])  # the first of equal minima
             direction = paths[best, 0] - pos
         else:
             first_hit = np.argmax(hits, axis=1)  # index of the first colliding waypoint

@@ -145,3 +145,37 @@ def gather_words(flat, codes, B, C, offsets, out):  # noqa: ANN001, ANN201
                     s += flat[offsets[lev] + codes[w, j, 2] * B * span + b * span
                               + codes[w, j, 1]]
             out[b, w] = math.exp(s)
+
+
+@_jit()
+def lstm_row_sequence(xw, w_hh, bias, seq, cell, gates):  # noqa: ANN001, ANN201
+    """One row through T steps of an LSTM layer from a zero state (a shared context).
+
+    Args:
+        xw: (T, 4H) float32 input products of the steps (without bias).
+        w_hh: (H, 4H) float32 transposed recurrent weights (gates i, f, g, o).
+        bias: (4H,) float32 b_ih + b_hh.
+        seq, cell: (T, H) float32 h and c of every step (outputs).
+        gates: (4H,) float32 scratch.
+    """
+    T, H = seq.shape
+    G = 4 * H
+    half = np.float32(0.5)
+    for t in range(T):
+        for j in range(G):
+            gates[j] = xw[t, j] + bias[j]
+        if t > 0:
+            for k in range(H):
+                hk = seq[t - 1, k]
+                for j in range(G):
+                    gates[j] += hk * w_hh[k, j]
+        for k in range(H):
+            i = half * _tanh(half * gates[k]) + half
+            f = half * _tanh(half * gates[H + k]) + half
+            g = _tanh(gates[2 * H + k])
+            o = half * _tanh(half * gates[3 * H + k]) + half
+            c = i * g
+            if t > 0:
+                c += f * cell[t - 1, k]
+            cell[t, k] = c
+            seq[t, k] = o * _tanh(c)

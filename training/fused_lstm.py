@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ._lstm_kernel import lstm_cells
+from ._lstm_kernel import lstm_cells, lstm_row_sequence
 
 #: A planned kernel call: no arguments, writes into its buffers.
 Op = Callable[[], object]
@@ -122,6 +122,14 @@ class EncoderPlan:
                 seq, cell = torch.zeros(r * t, H), torch.zeros(r * t, H)
                 xw = torch.zeros(r * t, 4 * H)
                 self.ops.append(_mm(inp, w.w_ih[layer], xw))
+                if r == 1 and h is None:  # one row from a zero state: one compiled call
+                    a = (xw.numpy(), w.w_hh[layer].numpy(), w.bias[layer].numpy(), seq.numpy(),
+                         cell.numpy(), np.zeros(4 * H, dtype=np.float32))
+                    self.ops.append(lambda a=a: lstm_row_sequence(*a))
+                    h = seq.view(1, t, H)[:, t - 1]
+                    c = CellState(cell.numpy(), 0, t - 1)
+                    outs.append(seq)
+                    continue
                 for s in range(t):
                     if h is None:
                         rec, rec_p = zero_rec, 0

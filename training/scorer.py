@@ -250,7 +250,7 @@ class PrefixTreeScorer:
         """True when every row has row 0's context steps (an action model's candidate actions)."""
         tp = self.model.config.T_p
         return bool(self.model.config.with_action and x.shape[0] > 1
-                    and np.array_equal(x[:, :tp], np.broadcast_to(x[:1, :tp], x[:, :tp].shape)))
+                    and (x[1:, :tp] == x[:1, :tp]).all())
 
     def _row_gather_index(self, topologies: Sequence[Any]) -> Tensor:
         """(W K,) column indices into a per-row table (B, M + 1) of the same levels: level j
