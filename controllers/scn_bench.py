@@ -16,7 +16,9 @@
      its collision query alone.
    The ratio of a round is the limit's time over the subject's (decisions/s over plain model
    calls/s): above 1, a whole decision takes less than the plain model call alone. The replayed
-   decisions are checked to equal the episodes' (same chosen actions).
+   decisions are checked to equal the episodes' (same chosen actions). Each decision's wall
+   time gives the median and p95; its thread CPU time is reported beside them (on a loaded
+   machine wall time includes the time other processes hold the core, CPU time does not).
 """
 
 from __future__ import annotations
@@ -111,14 +113,18 @@ def planner_episodes(n: int, episodes: int, checkpoint: str | None = None,
     return outcomes, decisions
 
 
-def _time_decisions(decisions: list[Decision], times: list[float]) -> float:
-    """Decisions/s of ``SCNPlanner.act`` over the recorded decisions (per-decision s appended)."""
+def _time_decisions(decisions: list[Decision], times: list[float],
+                    cpu: list[float]) -> float:
+    """Decisions/s of ``SCNPlanner.act`` over the recorded decisions; each decision's wall
+    time and thread CPU time [s] are appended to ``times`` and ``cpu``."""
     agent = np.array([0])
     total = 0.0
     for d in decisions:
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         d.planner.act(d.obs, agent)
         dt = time.perf_counter() - t0
+        cpu.append(time.thread_time() - c0)
         times.append(dt)
         total += dt
         if d.planner.last_info is None or d.planner.last_info["chosen_action"] != d.chosen:
@@ -160,12 +166,14 @@ def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
         p.model.topology_distribution(x, p.topologies)
 
     rounds: list[list[float]] = []
+    cpu_rounds: list[list[float]] = []
 
     def subject() -> float:
         rounds.append([])
-        return _time_decisions(decisions, rounds[-1])
+        cpu_rounds.append([])
+        return _time_decisions(decisions, rounds[-1], cpu_rounds[-1])
 
-    _time_decisions(decisions[:50], [])  # warm-up: plans, caches
+    _time_decisions(decisions[:50], [], [])  # warm-up: plans, caches
     _time_model(decisions[:50], plain)
     rates = interleaved({"plain_model_call": lambda: _time_model(decisions, plain),
                          "decision": subject,
@@ -175,12 +183,15 @@ def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
     ms = [np.array(r) * 1e3 for r in rounds]
     medians = [float(np.median(m)) for m in ms]
     p95s = [float(np.percentile(m, 95)) for m in ms]
+    cpu_ms = [np.array(r) * 1e3 for r in cpu_rounds]
+    cpu = {"median_ms": spread([float(np.median(m)) for m in cpu_ms]),
+           "p95_ms": spread([float(np.percentile(m, 95)) for m in cpu_ms])}
     shares = {name: [d / r for d, r in zip(rates["decision"], rates[name], strict=True)]
               for name in ("model_call", "collision_query")}
     return {"repeats": repeats, "threads": 1,
             "limit": "model call of the same prefix tree with the model's torch.nn.LSTM modules",
             "figures": fig, "median_ms": spread(medians), "p95_ms": spread(p95s),
-            "median_ms_rounds": medians, "p95_ms_rounds": p95s,
+            "median_ms_rounds": medians, "p95_ms_rounds": p95s, "cpu_time": cpu,
             "share_of_decision": {k: spread(v) for k, v in shares.items()}}
 
 
@@ -221,6 +232,10 @@ def _print(n: int, r: dict[str, Any]) -> None:
           f" p95 {p95['min']:.2f} / {p95['median']:.2f} / {p95['max']:.2f} ms (min / median /"
           f" max of the rounds; aim at n = 4: median <= {AIM_MEDIAN_MS} ms, p95 <="
           f" {AIM_P95_MS} ms; control step 200 ms)")
+    cm, cp = r["cpu_time"]["median_ms"], r["cpu_time"]["p95_ms"]
+    print(f"  decision CPU time (the thread's, not inflated by time-slicing on a loaded machine):"
+          f" median {cm['min']:.2f} / {cm['median']:.2f} / {cm['max']:.2f} ms,"
+          f" p95 {cp['min']:.2f} / {cp['median']:.2f} / {cp['max']:.2f} ms")
     print(f"  share of a decision (median round): model call {share['model_call']['median']:.0%},"
           f" collision query {share['collision_query']['median']:.0%}, the rest"
           f" {1 - share['model_call']['median'] - share['collision_query']['median']:.0%}")

@@ -99,6 +99,7 @@ def test_bench_planner_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     assert 0 < r["min"] <= r["median"] <= r["max"] and len(fig["ratios"]) == 3
     assert rep["decisions"] > 10 and rep["scn_arrived_share"] == 1.0
     assert 0 < rep["median_ms"]["min"] <= rep["median_ms"]["max"] <= rep["p95_ms"]["max"]
+    assert 0 < rep["cpu_time"]["median_ms"]["median"] <= rep["cpu_time"]["p95_ms"]["median"]
     shares = rep["share_of_decision"]
     assert 0 < shares["model_call"]["median"] < 1 and 0 < shares["collision_query"]["median"] < 1
     text = capsys.readouterr().out
