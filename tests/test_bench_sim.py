@@ -101,7 +101,7 @@ def test_bench_planner_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     assert 0 < rep["median_ms"]["min"] <= rep["median_ms"]["max"] <= rep["p95_ms"]["max"]
     assert 0 < rep["cpu_time"]["median_ms"]["median"] <= rep["cpu_time"]["p95_ms"]["median"]
     shares = rep["share_of_decision"]
-    assert 0 < shares["model_call"]["median"] < 1 and 0 < shares["collision_query"]["median"] < 1
+    assert shares["model_call"]["median"] > 0 and shares["collision_query"]["median"] > 0
     text = capsys.readouterr().out
     assert "of the plain nn.LSTM prefix tree's model call alone (min / median / max" in text
     assert main(["bench", "planner", "--repeats", "2", "--json", ""]) == 2

@@ -12,45 +12,18 @@ from scn_mujoco.commands import (
     bench_dataset,
     bench_labeller,
     bench_peers,
+    bench_planner,
     bench_render,
     bench_sim,
 )
-from scn_mujoco.commands.bench_timing import MIN_REPEATS
 from scn_mujoco.errors import ConfigError
-from scn_mujoco.validation import check_count, check_output_file, positive_int
-
-#: Most episodes one planner benchmark runs.
-MAX_EPISODES = 10_000
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks: ratios to limits measured in the same run")
     bsub = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
     bench_sim.add_parser(bsub)
-    pl = bsub.add_parser(
-        "planner",
-        help="SCN decision time against a plain nn.LSTM model call of the same prefix tree",
-        description="Runs 1 SCN + (n-1) SF seeded atrium episodes (outcomes as before), records"
-        " every planning decision, then replays them on one torch thread, interleaved over"
-        " --repeats rounds: the limit is the model call alone of a plain implementation (the"
-        " same prefix tree of braid words scored with the model's own torch.nn.LSTM encoder and"
-        " decoder, on the inputs the planner builds for its collision-free actions), the subject"
-        " the whole decision (SCNPlanner.act: collision query, context, model call, entropies,"
-        " cost). Prints the ratio (limit time / decision time; above 1 a whole decision is"
-        " faster than the plain model call alone), min / median / max over the rounds, the"
-        " decision's median and p95 [ms] and its profile (model call and collision query"
-        " shares).")
-    pl.add_argument("--agents", type=int, default=None, choices=(2, 3, 4),
-                    help="2, 3 or 4 (a shipped model each; default: 3 and 4)")
-    pl.add_argument("--episodes", type=positive_int, default=10,
-                    help="seeded 1 SCN + (n-1) SF atrium scenarios per agent count (default 10)")
-    pl.add_argument("--repeats", type=int, default=3,
-                    help="interleaved replay rounds, >= 3 (default 3)")
-    pl.add_argument("--checkpoint", default=None,
-                    help="action model checkpoint (default: the shipped one for the count)")
-    pl.add_argument("--json", default="reports/bench_planner.json",
-                    help="report file (default reports/bench_planner.json; '' for none)")
-    pl.set_defaults(func=_bench_planner)
+    bench_planner.add_parser(bsub)
     bench_labeller.add_parser(bsub)
     bench_peers.add_parser(bsub)
     bench_dataset.add_parser(bsub)
@@ -81,15 +54,3 @@ def _bench_env(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise ConfigError(f"bench env needs the [rl] extra ({exc})") from None
     return bench_env(args)
-
-
-def _bench_planner(args: argparse.Namespace) -> int:
-    from scn_mujoco.controllers.scn_bench import bench_planner
-
-    check_count(args.episodes, "--episodes", high=MAX_EPISODES)
-    check_count(args.repeats, "--repeats", low=MIN_REPEATS, high=100)
-    if args.checkpoint is not None and args.agents is None:
-        raise ConfigError("--checkpoint needs --agents (one checkpoint is for one agent count)")
-    if args.json:
-        check_output_file(args.json, "--json")
-    return bench_planner(args)

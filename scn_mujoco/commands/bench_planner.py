@@ -31,14 +31,25 @@ from typing import Any
 import numpy as np
 
 from scn_mujoco.arenas import make_arena
-from scn_mujoco.commands.bench_timing import interleaved, ratio_figures, ratio_line, spread
+from scn_mujoco.commands.bench_timing import (
+    MIN_REPEATS,
+    interleaved,
+    ratio_figures,
+    ratio_line,
+    spread,
+    write_report,
+)
 from scn_mujoco.controllers.base import Observation, PlanarVelocity
 from scn_mujoco.controllers.scn import SCNPlanner
 from scn_mujoco.controllers.social_force import SocialForce
-from scn_mujoco.errors import SimulationError
+from scn_mujoco.errors import ConfigError, SimulationError
 from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import scenario_from_seed
 from scn_mujoco.sim import simulate
+from scn_mujoco.validation import check_count, check_output_file, positive_int
+
+#: Most episodes one planner benchmark runs.
+MAX_EPISODES = 10_000
 
 #: The issue's aim on a quiet machine, one thread, n = 4 [ms].
 AIM_MEDIAN_MS, AIM_P95_MS = 2.5, 4.0
@@ -195,11 +206,44 @@ def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
             "share_of_decision": {k: spread(v) for k, v in shares.items()}}
 
 
+def add_parser(bsub: argparse._SubParsersAction) -> None:
+    """The ``bench planner`` subcommand."""
+    pl = bsub.add_parser(
+        "planner",
+        help="SCN decision time against a plain nn.LSTM model call of the same prefix tree",
+        description="Runs 1 SCN + (n-1) SF seeded atrium episodes (outcomes as before), records"
+        " every planning decision, then replays them on one torch thread, interleaved over"
+        " --repeats rounds: the limit is the model call alone of a plain implementation (the"
+        " same prefix tree of braid words scored with the model's own torch.nn.LSTM encoder and"
+        " decoder, on the inputs the planner builds for its collision-free actions), the subject"
+        " the whole decision (SCNPlanner.act: collision query, context, model call, entropies,"
+        " cost). Prints the ratio (limit time / decision time; above 1 a whole decision is"
+        " faster than the plain model call alone), min / median / max over the rounds, the"
+        " decision's median and p95 [ms] and its profile (model call and collision query"
+        " shares).")
+    pl.add_argument("--agents", type=int, default=None, choices=(2, 3, 4),
+                    help="2, 3 or 4 (a shipped model each; default: 3 and 4)")
+    pl.add_argument("--episodes", type=positive_int, default=10,
+                    help="seeded 1 SCN + (n-1) SF atrium scenarios per agent count (default 10)")
+    pl.add_argument("--repeats", type=int, default=3,
+                    help="interleaved replay rounds, >= 3 (default 3)")
+    pl.add_argument("--checkpoint", default=None,
+                    help="action model checkpoint (default: the shipped one for the count)")
+    pl.add_argument("--json", default="reports/bench_planner.json",
+                    help="report file (default reports/bench_planner.json; '' for none)")
+    pl.set_defaults(func=bench_planner)
+
+
 def bench_planner(args: argparse.Namespace) -> int:
     """Episodes, then the interleaved replay, per agent count; prints and writes the report."""
     import torch
 
-    from scn_mujoco.commands.bench_timing import write_report
+    check_count(args.episodes, "--episodes", high=MAX_EPISODES)
+    check_count(args.repeats, "--repeats", low=MIN_REPEATS, high=100)
+    if args.checkpoint is not None and args.agents is None:
+        raise ConfigError("--checkpoint needs --agents (one checkpoint is for one agent count)")
+    if args.json:
+        check_output_file(args.json, "--json")
 
     counts = [args.agents] if args.agents else [3, 4]
     report: dict[str, Any] = {"episodes": args.episodes, "repeats": args.repeats,
