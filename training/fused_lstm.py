@@ -3,7 +3,7 @@
 ``torch.nn.LSTM`` pays a fixed cost per call and allocates fresh outputs; at the planner's sizes
 (1 to 64 rows, hidden 80) that cost is most of the work, and unfused elementwise kernels pass
 over the gates five to seven times. Here the weights are transposed once (:class:`FusedLSTM`),
-every product is one ``torch.mm``/``addmm`` into a buffer, and a whole cell (gate sums,
+every product is one ``torch.mm`` into a buffer, and a whole cell (gate sums,
 nonlinearities, state update) is one compiled pass (:func:`~._lstm_kernel.lstm_cells`). A
 computation is laid out once per batch shape as a *plan*: a list of zero-argument calls on
 fixed views of preallocated buffers (:class:`EncoderPlan`; the decoder tree in
@@ -60,6 +60,31 @@ class FusedLSTM:
         return len(self.w_ih)
 
 
+class BufferPool:
+    """Named float32 storage that plans of different batch shapes share.
+
+    Plans run one at a time and write every buffer before reading it, so a plan for B rows and
+    one for B' rows may use the same storage for the same role: memory stays that of the
+    largest plan, not the sum over shapes. A request larger than the storage grows it (to at
+    least twice its size) and bumps :attr:`generation`; plans built before hold the old storage
+    and are rebuilt by their owner.
+    """
+
+    def __init__(self) -> None:
+        self._store: dict[str, Tensor] = {}
+        self.generation = 0
+
+    def take(self, name: str, *shape: int) -> Tensor:
+        """A zero-initialised-once (shape) view of the storage ``name``."""
+        n = int(np.prod(shape))
+        t = self._store.get(name)
+        if t is None or t.numel() < n:
+            t = torch.zeros(max(n, 2 * (0 if t is None else t.numel())))
+            self._store[name] = t
+            self.generation += 1
+        return t[:n].view(*shape)
+
+
 @dataclass(frozen=True)
 class CellState:
     """Rows of cell states inside a 2-D buffer: row p is ``array[p * stride + offset]``."""
@@ -93,6 +118,7 @@ class EncoderPlan:
         features: F.
         context_steps: T_p, the steps shared when ``shared``.
         shared: see above.
+        pool: where the buffers come from.
 
     Attributes:
         h: per layer, (B, H) final hidden states (views of the buffers, valid after :meth:`run`).
@@ -100,12 +126,13 @@ class EncoderPlan:
     """
 
     def __init__(self, w: FusedLSTM, rows: int, steps: int, features: int, context_steps: int,
-                 shared: bool) -> None:
+                 shared: bool, pool: BufferPool) -> None:
         H = w.hidden
         tp = context_steps if shared and 0 < context_steps < steps else 0
         phases = [(1, tp), (rows, steps - tp)] if tp else [(rows, steps)]
         self.shared_steps = tp
-        self.inputs = [torch.zeros(r * t, features) for r, t in phases]  # filled by run()
+        self.inputs = [pool.take(f"enc.in{k}", r * t, features)  # filled by run()
+                       for k, (r, t) in enumerate(phases)]
         self._inputs_np = [v.numpy().reshape(r, t, features)
                            for v, (r, t) in zip(self.inputs, phases, strict=True)]
         zero_c = CellState(np.zeros((1, H), dtype=np.float32), 0, 0)
@@ -118,9 +145,10 @@ class EncoderPlan:
             outs = []
             h: Tensor | None = None  # (rows or 1, H) state before the step
             c = zero_c
-            for (r, t), inp in zip(phases, inputs, strict=True):
-                seq, cell = torch.zeros(r * t, H), torch.zeros(r * t, H)
-                xw = torch.zeros(r * t, 4 * H)
+            for k, ((r, t), inp) in enumerate(zip(phases, inputs, strict=True)):
+                name = f"enc.{layer}.{k}."
+                seq, cell = pool.take(name + "h", r * t, H), pool.take(name + "c", r * t, H)
+                xw = pool.take(name + "xw", r * t, 4 * H)
                 self.ops.append(_mm(inp, w.w_ih[layer], xw))
                 if r == 1 and h is None:  # one row from a zero state: one compiled call
                     a = (xw.numpy(), w.w_hh[layer].numpy(), w.bias[layer].numpy(), seq.numpy(),
@@ -134,7 +162,7 @@ class EncoderPlan:
                     if h is None:
                         rec, rec_p = zero_rec, 0
                     else:
-                        rec_t = torch.zeros(h.shape[0], 4 * H)
+                        rec_t = pool.take(name + "rec", h.shape[0], 4 * H)
                         self.ops.append(_mm(h, w.w_hh[layer], rec_t))
                         rec, rec_p = rec_t.numpy(), int(h.shape[0] == r)
                     self.ops.append(cell_op(xw.numpy(), t, 0, s, rec, rec_p,

@@ -5,11 +5,12 @@ The planner scores all braid words of length <= K for its candidate actions in o
 common prefix: level 0 runs on B rows, level 1 on B (V-1) rows (each non-e first token), level j
 on B (V-1)^j rows; e is absorbing, so no prefix containing e is expanded. Per level and layer the
 decoder is one matrix product over every row (all actions and prefixes at once), the recurrent
-product once per parent state, and five in-place elementwise kernels, all in float32
-(:mod:`scn_mujoco.training.fused_lstm`). The encoder is fused the same way; when every row shares
-one context (the planner's case) it runs the context once. The head writes each level's logits
-token-major, (V, rows), so that one log-softmax runs across rows, into one flat table; the
-words' log-probabilities are gathered from it with one index per (row, word, position).
+product once per parent state, and one compiled pass for the cells (gate sums, nonlinearities,
+state update), all in float32 (:mod:`scn_mujoco.training.fused_lstm`,
+:mod:`scn_mujoco.training._lstm_kernel`). The encoder is fused the same way; when every row
+shares one context (the planner's case) it runs the context once, as one compiled call per
+layer. A compiled log-softmax writes each level's log-probabilities token-major into one flat
+table, and a compiled gather sums and exponentiates each word's K entries.
 
 Each batch shape gets a *plan*, built once: buffers and the list of kernel calls on fixed views
 of them (cached per shape, LRU), so a call copies its inputs in and runs kernels, allocating
@@ -35,7 +36,7 @@ from torch import Tensor
 from scn_mujoco.errors import ConfigError
 
 from ._lstm_kernel import gather_words, log_softmax_columns
-from .fused_lstm import CellState, EncoderPlan, FusedLSTM, Op, cell_op
+from .fused_lstm import BufferPool, CellState, EncoderPlan, FusedLSTM, Op, cell_op
 from .model import ArrayLike, TopologyPredictor, _word_of, token_index_lut
 
 #: Most input rows scored in one pass through the tree (larger batches go block by block).
@@ -70,15 +71,16 @@ class _TreePlan:
     """
 
     def __init__(self, w: _Weights, B: int, V: int, K: int, steps: int, features: int,
-                 context_steps: int, shared: bool) -> None:
-        self.encoder = EncoderPlan(w.encoder, B, steps, features, context_steps, shared)
+                 context_steps: int, shared: bool, pool: BufferPool) -> None:
+        self.encoder = EncoderPlan(w.encoder, B, steps, features, context_steps, shared, pool)
         dec = w.decoder
         H, L, C = dec.hidden, dec.layers, V - 1
         sizes = [V * B * C**j for j in range(K)]
         self.offsets = [int(o) for o in np.cumsum([0] + sizes)[:-1]]
         self.offsets_np = np.array(self.offsets, dtype=np.int64)
-        self.flat = torch.zeros(sum(sizes) + 1)
+        self.flat = torch.zeros(sum(sizes) + 1)  # its own: the trailing 0 must stay 0
         self.flat_np = self.flat.numpy()
+        self.generation = 0  # the pool's generation it was built in (set by the scorer)
         self.ops: list[Op] = []
         token = w.token.numpy()
         hs, cs = list(self.encoder.h), list(self.encoder.c)
@@ -88,13 +90,14 @@ class _TreePlan:
             rows = P * nc
             inp = hs[0]  # layer 0 reads its input part from the token table instead
             for i in range(L):
-                rec = torch.zeros(P, 4 * H)
-                h_out, c_out = torch.zeros(rows, H), torch.zeros(rows, H)
+                name = f"dec.{j}.{i}."
+                rec = pool.take(name + "rec", P, 4 * H)
+                h_out, c_out = pool.take(name + "h", rows, H), pool.take(name + "c", rows, H)
                 self.ops.append(_mm(hs[i], dec.w_hh[i], rec))  # once per parent
                 if i == 0:  # the input part of layer 0 is a row of the token table
                     pre, pre_p, pre_c, pre_off = token, 0, int(j > 0), 1 if j else V
                 else:  # one product for every child row of the level
-                    gates = torch.zeros(rows, 4 * H)
+                    gates = pool.take(name + "gates", rows, 4 * H)
                     self.ops.append(_mm(inp, dec.w_ih[i], gates))
                     pre, pre_p, pre_c, pre_off = gates.numpy(), nc, 1, 0
                 self.ops.append(cell_op(pre, pre_p, pre_c, pre_off, rec.numpy(), 1,
@@ -102,7 +105,7 @@ class _TreePlan:
                                         h_out.numpy(), nc, 0, P, nc))
                 hs[i], cs[i] = h_out, CellState(c_out.numpy(), 1, 0)
                 inp = h_out
-            logits = torch.zeros(rows, V)
+            logits = pool.take(f"dec.{j}.logits", rows, V)
             self.ops += [_mm(inp, w.head_w, logits),
                          _log_softmax_op(logits.numpy(), w.head_b.numpy(), self.flat.numpy(),
                                          self.offsets[j])]
@@ -130,6 +133,7 @@ class PrefixTreeScorer:
         self._last_words: tuple[Any, ...] | None = None
         self._last_codes = np.zeros((0, 0, 3), dtype=np.int64)
         self._plans: OrderedDict[tuple[int, bool], _TreePlan] = OrderedDict()
+        self._pool = BufferPool()
         self._weights: _Weights | None = None
         self._weights_key: tuple[tuple[int, int], ...] | None = None
         self._lock = threading.Lock()
@@ -233,12 +237,17 @@ class PrefixTreeScorer:
         return self._weights
 
     def _plan(self, w: _Weights, B: int, shared: bool) -> _TreePlan:
+        """The plan for (B, shared): cached; all plans share the scorer's buffer pool, and
+        those built before the pool last grew are dropped (they hold its old storage)."""
         pkey = (B, shared)
         plan = self._plans.get(pkey)
         if plan is None:
             c = self.model.config
             plan = _TreePlan(w, B, self.model.V, self.model.K, c.n_steps, c.n_features, c.T_p,
-                             shared)
+                             shared, self._pool)
+            plan.generation = self._pool.generation
+            for k in [k for k, p in self._plans.items() if p.generation != plan.generation]:
+                del self._plans[k]
             self._plans[pkey] = plan
             if len(self._plans) > CACHE:
                 self._plans.popitem(last=False)
