@@ -143,26 +143,33 @@ def _time_decisions(decisions: list[Decision], times: list[float],
     return len(decisions) / total
 
 
-def _time_model(decisions: list[Decision], call: Any) -> float:
-    """Decisions/s of ``call(planner, inputs)`` (0 time for all-colliding decisions)."""
-    total = 0.0
+def _time_model(decisions: list[Decision], call: Any, cpu: list[float]) -> float:
+    """Decisions/s of ``call(planner, inputs)`` (0 time for all-colliding decisions); the
+    pass's thread CPU time [s] is appended to ``cpu``."""
+    total = used = 0.0
     for d in decisions:
         if d.inputs is None:
             continue
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         call(d.planner, d.inputs)
         total += time.perf_counter() - t0
+        used += time.thread_time() - c0
+    cpu.append(used)
     return len(decisions) / max(total, 1e-12)
 
 
-def _time_collisions(decisions: list[Decision]) -> float:
-    """Decisions/s of the planner's collision query alone."""
-    total = 0.0
+def _time_collisions(decisions: list[Decision], cpu: list[float]) -> float:
+    """Decisions/s of the planner's collision query alone (pass CPU time [s] to ``cpu``)."""
+    total = used = 0.0
     for d in decisions:
         paths = d.planner.candidate_paths(d.obs.positions[0])
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         d.planner.collisions(d.obs, paths)
         total += time.perf_counter() - t0
+        used += time.thread_time() - c0
+    cpu.append(used)
     return len(decisions) / total
 
 
@@ -184,12 +191,15 @@ def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
         cpu_rounds.append([])
         return _time_decisions(decisions, rounds[-1], cpu_rounds[-1])
 
+    passes: dict[str, list[float]] = {"model_call": [], "collision_query": []}
     _time_decisions(decisions[:50], [], [])  # warm-up: plans, caches
-    _time_model(decisions[:50], plain)
-    rates = interleaved({"plain_model_call": lambda: _time_model(decisions, plain),
+    _time_model(decisions[:50], plain, [])
+    rates = interleaved({"plain_model_call": lambda: _time_model(decisions, plain, []),
                          "decision": subject,
-                         "model_call": lambda: _time_model(decisions, fast),
-                         "collision_query": lambda: _time_collisions(decisions)}, repeats)
+                         "model_call": lambda: _time_model(decisions, fast,
+                                                           passes["model_call"]),
+                         "collision_query": lambda: _time_collisions(
+                             decisions, passes["collision_query"])}, repeats)
     fig = ratio_figures(rates, "plain_model_call")
     ms = [np.array(r) * 1e3 for r in rounds]
     medians = [float(np.median(m)) for m in ms]
@@ -197,8 +207,9 @@ def bench_decisions(decisions: list[Decision], repeats: int) -> dict[str, Any]:
     cpu_ms = [np.array(r) * 1e3 for r in cpu_rounds]
     cpu = {"median_ms": spread([float(np.median(m)) for m in cpu_ms]),
            "p95_ms": spread([float(np.percentile(m, 95)) for m in cpu_ms])}
-    shares = {name: [d / r for d, r in zip(rates["decision"], rates[name], strict=True)]
-              for name in ("model_call", "collision_query")}
+    decision_cpu = [float(np.sum(r)) for r in cpu_rounds]  # shares from CPU time: the passes
+    shares = {name: [p / d for p, d in zip(passes[name], decision_cpu, strict=True)]
+              for name in passes}  # run at different moments, and load varies between them
     return {"repeats": repeats, "threads": 1,
             "limit": "model call of the same prefix tree with the model's torch.nn.LSTM modules",
             "figures": fig, "median_ms": spread(medians), "p95_ms": spread(p95s),
@@ -280,6 +291,7 @@ def _print(n: int, r: dict[str, Any]) -> None:
     print(f"  decision CPU time (the thread's, not inflated by time-slicing on a loaded machine):"
           f" median {cm['min']:.2f} / {cm['median']:.2f} / {cm['max']:.2f} ms,"
           f" p95 {cp['min']:.2f} / {cp['median']:.2f} / {cp['max']:.2f} ms")
-    print(f"  share of a decision (median round): model call {share['model_call']['median']:.0%},"
+    print(f"  share of a decision's CPU time (median round): model call"
+          f" {share['model_call']['median']:.0%},"
           f" collision query {share['collision_query']['median']:.0%}, the rest"
           f" {1 - share['model_call']['median'] - share['collision_query']['median']:.0%}")
