@@ -8,16 +8,4 @@
 # Then: bash scripts/model_accuracy.sh DIR all reports/model_accuracy assets/models heldout_X_
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DIR=${1:-data}; E=${2:-2000}; W=${3:-2}
-mkdir -p "$DIR"
-seed=101
-for n in 2 3 4; do
-  for arena in atrium hallway; do
-    tag=$([ "$arena" = atrium ] && echo C || echo R)
-    out=$DIR/heldout_X_${tag}${n}.h5
-    resume=""; [ -e "$out.partial" ] && resume="--resume"
-    [ -e "$out" ] || .venv/bin/scn-mujoco dataset generate --arena "$arena" --agents "$n" \
-      --experiments "$E" --seed "$seed" --out "$out" --workers "$W" $resume
-    seed=$((seed + 1))
-  done
-done
+DIR=${1:-data} PREFIX=heldout_X_ SEED0=101 INFO=0 bash scripts/make_datasets.sh "${2:-2000}" "${3:-2}"
