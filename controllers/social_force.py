@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from scn_mujoco.arenas import Arena
+from scn_mujoco.arenas import HALLWAY_NORMALS, Arena, Atrium, Hallway
+from scn_mujoco.controllers._sf_kernel import MAX_AGENTS, SceneSocialForce
 from scn_mujoco.controllers.base import Observation, PlanarForce
 from scn_mujoco.errors import ConfigError
 
@@ -213,17 +214,60 @@ class SocialForce:
         self.arena = arena
         self.params = list(params)
         self._arrays = stack_params(self.params)
+        self._kernel = scene_kernel(arena, self._arrays)
 
     def velocity_targets(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
         """The capped velocities the model asks for at the end of this step, shape (m, 2)."""
+        fast = self._compiled(obs, agents)
+        if fast is not None:
+            return fast[0]
         acc = social_accelerations(obs.positions, obs.velocities, obs.goals, self._arrays,
                                    self.arena, ignore=obs.absent)[agents]
         return capped_velocity(obs.velocities[agents], acc, obs.dt, self._arrays["v_max"][agents])
 
     def act(self, obs: Observation, agents: np.ndarray) -> PlanarForce:
+        fast = self._compiled(obs, agents)
+        if fast is not None:
+            return PlanarForce(fast[1])
         v_next = self.velocity_targets(obs, agents)
         force = obs.masses[agents, None] * (v_next - obs.velocities[agents]) / obs.dt
         return PlanarForce(force)
+
+    def _compiled(self, obs: Observation, agents: np.ndarray) -> np.ndarray | None:
+        """Velocities and forces (2, m, 2) from the compiled kernel (bit for bit the numpy
+        path's), or None where it does not apply."""
+        kernel = self._kernel
+        if kernel is None or obs.positions.shape != (kernel.n, 2):
+            return None
+        agents = np.asarray(agents)
+        if agents.dtype != np.int64:
+            agents = agents.astype(np.int64)
+        return kernel.step(_c64(obs.positions), _c64(obs.velocities), _c64(obs.goals),
+                           np.ascontiguousarray(obs.absent, dtype=np.bool_), agents,
+                           _c64(obs.masses), float(obs.dt))
+
+
+def _c64(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def scene_kernel(arena: Arena, arrays: dict[str, np.ndarray]) -> SceneSocialForce | None:
+    """The compiled single-scene social force for these parameters (``stack_params``), or None
+    where :func:`social_accelerations` must be used: the anisotropic field of view (some
+    c != 1), arenas other than the atrium and the hallway, more than ``MAX_AGENTS`` agents."""
+    n = len(arrays["v0"])
+    if arrays.get("_anisotropic", True) or np.any(arrays["c"] != 1.0) or not 1 <= n <= MAX_AGENTS:
+        return None
+    if type(arena) is Atrium:
+        return SceneSocialForce(arrays, atrium=True, radius=arena.radius)
+    if type(arena) is Hallway:
+        return SceneSocialForce(arrays, atrium=False,
+                                half_sizes=(arena.length / 2, arena.width / 2),
+                                normals=HALLWAY_NORMALS)
+    return None
 
 
 def make_policy(scenario: Any, agents: np.ndarray, robots: Any, options: dict) -> SocialForce:

@@ -197,7 +197,7 @@ class Hallway(Arena):
     def wall_distance_complex(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         hx, hy = self.length / 2, self.width / 2
         d = np.stack([z.real + hx, hx - z.real, z.imag + hy, hy - z.imag], axis=-1)
-        return d, _HALLWAY_NORMALS
+        return d, HALLWAY_NORMALS
 
     def _inner(self) -> tuple[float, float]:
         return self.length / 2 - self.margin, self.width / 2 - self.margin
@@ -251,7 +251,8 @@ class Hallway(Arena):
             )
 
 
-_HALLWAY_NORMALS = np.array([1.0, -1.0, 1j, -1j])
+#: Unit normals of the hallway's walls into the arena (east, west, south, north), complex x + iy.
+HALLWAY_NORMALS = np.array([1.0, -1.0, 1j, -1j])
 
 ARENAS: dict[str, type[Arena]] = {"atrium": Atrium, "hallway": Hallway}
 
