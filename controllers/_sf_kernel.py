@@ -307,6 +307,7 @@ class SceneSocialForce:
         self.pmat = np.ascontiguousarray(np.stack([np.asarray(params[k], dtype=np.float64)
                                                    for k in _PARAM_ROWS]))
         n = self.n = self.pmat.shape[1]
+        self.shape = (n, 2)  #: of the positions, velocities and goals it takes
         if not 1 <= n <= MAX_AGENTS:
             raise ValueError(f"the compiled social force takes 1 to {MAX_AGENTS} agents, got {n}")
         nrm = np.zeros(0, np.complex128) if atrium else np.asarray(normals, np.complex128)
@@ -332,9 +333,9 @@ class SceneSocialForce:
         """Capped velocities and planar forces of ``agents``: shape (2, m, 2), [0] the
         velocities [m/s], [1] the forces [N].
 
-        positions, velocities, goals: (n, 2) C-contiguous float64; ignore: (n,) bool or None;
-        agents: (m,) int64; masses (n,) float64 [kg]; dt [s]. The accelerations of every
-        agent are left in :attr:`acc`.
+        positions, velocities, goals: (n, 2) float64; ignore: (n,) bool or None; agents: (m,)
+        int64; masses (n,) float64 [kg]; dt [s] (other dtypes would compile other kernels).
+        The accelerations of every agent are left in :attr:`acc`.
         """
         pm, geo, cbuf, fbuf = self.pmat, self.geo, self._cbuf, self._fbuf
         _complex_inputs(positions, velocities, goals, pm, geo, cbuf, fbuf)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from scn_mujoco._loop_kernels import write_motor_brakes, write_motor_forces
 from scn_mujoco.robots import ACTUATOR_MOTOR, ACTUATOR_POSITION, ACTUATOR_VELOCITY
 from scn_mujoco.world import World
 
@@ -31,6 +32,14 @@ def _mass_matrix_diagonal(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
         diag[j] = res[j]
         unit[j] = 0.0
     return diag
+
+
+def _c64(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
+    a = np.asarray(a)
+    if a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class ActuatorDriver:
@@ -62,6 +71,11 @@ class ActuatorDriver:
         self._all_motors = bool(np.all(self.kinds == ACTUATOR_MOTOR)) and bool(
             np.all(self.act[:, :2] >= 0)
         )
+        self._any_tracked = False
+        # Made once for the motor fast path (each MjData attribute access builds a new array).
+        self._ctrl = d.ctrl
+        self._act64 = np.ascontiguousarray(self.act, dtype=np.int64)
+        self._gear64 = np.ascontiguousarray(self.gear, dtype=np.float64)
 
     def _set(self, agents: np.ndarray, cols: slice, values: np.ndarray) -> None:
         acts = self.act[agents, cols]
@@ -72,13 +86,16 @@ class ActuatorDriver:
         """Planar forces (m, 2) [N] for ``agents``; hinge actuators get zero / hold."""
         if len(agents) == 0:
             return
-        d = self.world.data
-        self._tracked[agents] = False
+        if self._any_tracked:
+            self._tracked[agents] = False
+            self._any_tracked = bool(self._tracked.any())
         if self._all_motors:  # fast path: forces straight onto the slide motors
-            d.ctrl[self.act[agents, :2]] = force / self.gear[agents, :2]
-            hinge = self.act[agents, 2]
-            d.ctrl[hinge[hinge >= 0]] = 0.0
+            agents = np.asarray(agents)
+            write_motor_forces(self._ctrl, self._act64, self._gear64,
+                               agents if agents.dtype == np.int64 else agents.astype(np.int64),
+                               _c64(force).reshape(len(agents), 2))
             return
+        d = self.world.data
         kinds = self.kinds[agents]
         qdot = d.qvel[self.dof[agents]]
         v_next = qdot[:, :2] + force / self.masses[agents, None] * dt
@@ -89,6 +106,19 @@ class ActuatorDriver:
             self._set(agents[mot], slice(0, 3), vals)
         if (~mot).any():  # velocity / position actuators: the velocity the force would reach
             self.set_velocity_targets(agents[~mot], targets[~mot])
+
+    def apply_brakes(self, agents: np.ndarray, neg_mass: np.ndarray, velocities: np.ndarray,
+                     dt: float) -> None:
+        """Brake ``agents`` (m,) to rest: :meth:`apply_forces` of ``neg_mass * velocities[agents]
+        / dt``, with ``neg_mass`` = ``-masses[agents, None]`` (m, 1) [kg] and ``velocities``
+        (n, 2) [m/s] (the same arithmetic, compiled for motor-driven robots)."""
+        if len(agents) == 0:
+            return
+        if self._all_motors and not self._any_tracked and velocities.dtype == np.float64:
+            write_motor_brakes(self._ctrl, self._act64, self._gear64, agents, neg_mass,
+                               velocities, dt)
+            return
+        self.apply_forces(agents, neg_mass * velocities[agents] / dt, dt)
 
     def set_velocity_targets(self, agents: np.ndarray, qdot_target: np.ndarray) -> None:
         """Joint-velocity targets (m, 3) for ``agents``, tracked during the next physics steps."""
@@ -102,11 +132,12 @@ class ActuatorDriver:
         if len(vel):
             self._set(vel, slice(0, 3), qdot_target[kinds == ACTUATOR_VELOCITY])
         self._tracked[agents] = kinds != ACTUATOR_VELOCITY
+        self._any_tracked = bool(self._tracked.any())
 
     @property
     def needs_tracking(self) -> bool:
         """Whether some agent's actuators need feedback updates inside the control step."""
-        return bool(self._tracked.any())
+        return self._any_tracked
 
     def update_tracking(self) -> None:
         """Recompute the feedback of motor / position actuators tracking velocity targets.

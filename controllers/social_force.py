@@ -237,14 +237,17 @@ class SocialForce:
         """Velocities and forces (2, m, 2) from the compiled kernel (bit for bit the numpy
         path's), or None where it does not apply."""
         kernel = self._kernel
-        if kernel is None or obs.positions.shape != (kernel.n, 2):
+        pos = obs.positions
+        if kernel is None or pos.shape != kernel.shape:
             return None
-        agents = np.asarray(agents)
-        if agents.dtype != np.int64:
-            agents = agents.astype(np.int64)
-        return kernel.step(_c64(obs.positions), _c64(obs.velocities), _c64(obs.goals),
-                           np.ascontiguousarray(obs.absent, dtype=np.bool_), agents,
-                           _c64(obs.masses), float(obs.dt))
+        vel, goals, masses, absent = obs.velocities, obs.goals, obs.masses, obs.absent
+        if not (pos.dtype == vel.dtype == goals.dtype == masses.dtype == np.float64
+                and absent.dtype == np.bool_):
+            pos, vel, goals, masses = (_c64(a) for a in (pos, vel, goals, masses))
+            absent = np.ascontiguousarray(absent, dtype=np.bool_)
+        if not isinstance(agents, np.ndarray) or agents.dtype != np.int64:
+            agents = np.asarray(agents, dtype=np.int64)
+        return kernel.step(pos, vel, goals, absent, agents, masses, float(obs.dt))
 
 
 def _c64(a: np.ndarray) -> np.ndarray:

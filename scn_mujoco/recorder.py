@@ -140,6 +140,11 @@ class PhysicsMonitor:
     def warned(self) -> bool:
         return self.count() != self._base
 
+    @property
+    def baseline(self) -> int:
+        """The warning total accepted so far (:meth:`rebase`)."""
+        return self._base
+
     def check(self, step: int, dt: float, finite: bool | None = None) -> None:
         """Raise SimulationError if MuJoCo warned or the state is not finite.
 
@@ -206,6 +211,18 @@ class Recorder:
         self.arrived = self.arrived | now
         self.steps = step
         return newly
+
+    def commit(self, step: int, newly: np.ndarray | None,
+               contacts: Mapping[tuple[int, int], float]) -> None:
+        """Finish control step ``step`` (1-based) whose state the caller has written into
+        ``positions[step]`` and ``velocities[step]`` in place (the episode loop's fast path of
+        :meth:`record`); ``newly``: the mask (n,) of agents that arrived in it, or None."""
+        for (a, b), depth in contacts.items():
+            self.contacts.append((step, a, b, depth))
+        if newly is not None:
+            self.arrival[newly] = step
+            self.arrived = self.arrived | newly
+        self.steps = step
 
     def log_info(self, step: int, owner: int, info: Mapping[str, Any]) -> None:
         """Keep a policy's per-step diagnostics; the first reporting agent keeps plain names,

@@ -32,6 +32,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from scn_mujoco._loop_kernels import read_step
 from scn_mujoco.controllers.actuation import ActuatorDriver
 from scn_mujoco.controllers.base import Command, Observation, PlanarForce, PlanarVelocity, Policy
 from scn_mujoco.controllers.velocity import VelocityController
@@ -44,6 +45,9 @@ from scn_mujoco.world import World
 
 #: The state saved before a one-call step: everything the integration depends on.
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+#: No agents (an empty index array, shared; read-only).
+_NO_AGENTS = np.zeros(0, dtype=np.int64)
+_NO_AGENTS.flags.writeable = False
 
 
 class StepResult(NamedTuple):
@@ -126,6 +130,26 @@ class Simulator:
         self.k = 0
         self._obs: Observation | None = None
         self._started = False
+        # Hot-loop constants: views made once (each MjData attribute access builds a new
+        # array), index arrays, and per-arrival-state caches (rebuilt when an agent arrives).
+        d, idx = world.data, world.index
+        self._xpos, self._qvel, self._qpos = d.xpos, d.qvel, d.qpos
+        # The warning counters as one array: kept where it is a view of the MjData (else None:
+        # read afresh every step).
+        numbers = d.warning.number
+        self._warnings = (numbers if numbers.ctypes.data == d.warning.number.ctypes.data
+                          else None)
+        self._body = np.ascontiguousarray(idx.body, dtype=np.int64)
+        self._slides = np.ascontiguousarray(idx.dof[:, :2], dtype=np.int64)
+        self._goal_r2 = float(np.square(self.goal_radius))
+        self._goals = np.ascontiguousarray(scenario.goals, dtype=float)
+        self._newly = np.zeros(world.n_agents, dtype=bool)
+        self._stay_left = np.zeros(world.n_agents, dtype=bool)
+        self._stay_left.flags.writeable = False
+        self._active: list[tuple[Policy, np.ndarray, np.ndarray]] | None = None
+        self._stopped = _NO_AGENTS
+        self._neg_mass = np.zeros((0, 1))
+        self._all_arrived = False
 
     def _velocity_controller(self, agent: int) -> VelocityController:
         vc = self._velocity_controllers.get(agent)
@@ -146,7 +170,17 @@ class Simulator:
         self.k = 0
         self._obs = None
         self._started = True
+        self._arrivals_changed()
         return self.observation()
+
+    def _arrivals_changed(self) -> None:
+        """Rebuild what depends on who has arrived: each policy's active agents, the agents
+        that brake, whether all have arrived."""
+        arrived = self.recorder.arrived
+        self._active = [(p, agents, agents[~arrived[agents]]) for p, agents in self.groups]
+        self._stopped = np.flatnonzero(arrived)
+        self._neg_mass = -self.world.masses[self._stopped, None]
+        self._all_arrived = bool(arrived.all())
 
     @property
     def started(self) -> bool:
@@ -161,7 +195,7 @@ class Simulator:
     @property
     def done(self) -> bool:
         """Every agent has arrived."""
-        return bool(self.recorder.arrived.all())
+        return self._all_arrived if self._started else bool(self.recorder.arrived.all())
 
     @property
     def truncated(self) -> bool:
@@ -186,7 +220,7 @@ class Simulator:
                 arrived=arrived,
                 masses=w.masses,
                 radii=w.footprint_radii,
-                left_scene=arrived if self.arrival_rule == "leave" else np.zeros_like(arrived),
+                left_scene=arrived if self.arrival_rule == "leave" else self._stay_left,
             )
         return self._obs
 
@@ -205,38 +239,30 @@ class Simulator:
             raise ConfigError("the episode is over; reset() it to run again")
         w = self.world
         d = w.data
-        idx = w.index
         k = self.k
         dt = w.dt
         rec = self.recorder
         obs = self.observation()
-        arrived = rec.arrived
         driver = self.driver
-        external = np.array(sorted(int(a) for a in overrides) if overrides else [], dtype=int)
-        for policy, agents in self.groups:
-            active = agents[~arrived[agents]]
-            if len(external):
-                active = active[~np.isin(active, external)]
-            if len(active) == 0:
-                continue
-            cmd = policy.act(obs, active)
-            info = getattr(policy, "last_info", None)
-            if info:
-                rec.log_info(k, int(agents[0]), info)
-            self._apply(policy.name, cmd, active)
-        for a in external:
-            if not arrived[a]:
-                self._apply("override", _one_agent(overrides[int(a)]), np.array([a]))
-        stopped = np.flatnonzero(arrived)
-        if len(stopped):
-            brake = -w.masses[stopped, None] * rec.velocities[k][stopped] / dt
-            driver.apply_forces(stopped, brake, dt)
+        if overrides:
+            self._act_with_overrides(obs, overrides)
+        else:
+            for policy, agents, active in self._active:
+                if len(active) == 0:
+                    continue
+                cmd = policy.act(obs, active)
+                info = getattr(policy, "last_info", None)
+                if info:
+                    rec.log_info(k, int(agents[0]), info)
+                self._apply(policy.name, cmd, active)
+        stopped = self._stopped
+        if len(stopped):  # -m v / dt
+            driver.apply_brakes(stopped, self._neg_mass, rec.velocities[k], dt)
 
         # Physics: all substeps in one call unless some substep had contacts (then redone from
         # the saved state with a scan after each substep; see the module docstring).
         step_contacts: dict[tuple[int, int], float] = {}
         tracking = driver.needs_tracking
-        chunk = driver.tracking_steps if tracking else 1
         done = 0
         m = w.model
         if not tracking and not self.substep_scan:
@@ -248,6 +274,60 @@ class Simulator:
                 self.fast_steps += 1
             else:
                 mujoco.mj_setState(m, d, self._state, _STATE)
+        if done < w.substeps:
+            self._substeps(done, tracking, step_contacts)
+        # State, checks and arrivals in one compiled pass (rows of the recorder written in place).
+        newly = self._newly
+        counters = self._warnings if self._warnings is not None else d.warning.number
+        finite, warnings, n_new = read_step(
+            self._xpos, self._qvel, self._qpos, counters, self._body,
+            self._slides, rec.positions, rec.velocities, k + 1, self._goals, self._goal_r2,
+            rec.arrived, newly)
+        if not finite or warnings != self.monitor.baseline:
+            self.monitor.check(k + 1, dt)  # raises SimulationError
+        self.k = k + 1
+        if n_new:
+            rec.commit(k + 1, newly.copy(), step_contacts)
+            arrived_now = np.flatnonzero(newly)
+            if self.arrival_rule == "leave":
+                for a in arrived_now:
+                    w.set_collidable(int(a), False)
+            self._arrivals_changed()
+        else:
+            rec.commit(k + 1, None, step_contacts)
+            arrived_now = _NO_AGENTS
+        if step_contacts:
+            contacts = np.array([(a, b, depth) for (a, b), depth in step_contacts.items()],
+                                dtype=float).reshape(-1, 3)
+        else:
+            contacts = np.zeros((0, 3))
+        return StepResult(self.k, contacts, arrived_now, self._all_arrived, self.truncated)
+
+    def _act_with_overrides(self, obs: Observation, overrides: Mapping[int, Command]) -> None:
+        """Ask the policies for the agents without an override, then apply the overrides."""
+        arrived = self.recorder.arrived
+        external = np.array(sorted(int(a) for a in overrides), dtype=int)
+        for policy, agents in self.groups:
+            active = agents[~arrived[agents]]
+            active = active[~np.isin(active, external)]
+            if len(active) == 0:
+                continue
+            cmd = policy.act(obs, active)
+            info = getattr(policy, "last_info", None)
+            if info:
+                self.recorder.log_info(self.k, int(agents[0]), info)
+            self._apply(policy.name, cmd, active)
+        for a in external:
+            if not arrived[a]:
+                self._apply("override", _one_agent(overrides[int(a)]), np.array([a]))
+
+    def _substeps(self, done: int, tracking: bool, step_contacts: dict) -> None:
+        """The rest of the control step from substep ``done``, one chunk at a time, with the
+        contact scan after each (chunks of ``tracking_steps`` where actuators track targets)."""
+        w, d, driver = self.world, self.world.data, self.driver
+        idx = w.index
+        m = w.model
+        chunk = driver.tracking_steps if tracking else 1
         while done < w.substeps:
             h = min(chunk, w.substeps - done)
             if tracking:  # feedback of actuators tracking velocity targets, every chunk
@@ -256,15 +336,6 @@ class Simulator:
             done += h
             if d.ncon:
                 scan_contacts(d, idx.geom_agent, idx.is_wall, step_contacts)
-        self.monitor.check(k + 1, dt)
-        newly = rec.record(k + 1, d.xpos[idx.body, :2], d.qvel[idx.dof[:, :2]], step_contacts)
-        if self.arrival_rule == "leave":
-            for a in np.flatnonzero(newly):
-                w.set_collidable(int(a), False)
-        self.k = k + 1
-        contacts = np.array([(a, b, depth) for (a, b), depth in step_contacts.items()],
-                            dtype=float).reshape(-1, 3)
-        return StepResult(self.k, contacts, np.flatnonzero(newly), self.done, self.truncated)
 
     def _apply(self, name: str, cmd: object, agents: np.ndarray) -> None:
         w = self.world
