@@ -13,6 +13,9 @@
 
 from __future__ import annotations
 
+import weakref
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 
@@ -42,40 +45,80 @@ def _c64(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+class _Static(NamedTuple):
+    """What a driver derives from the compiled model alone (shared by a world's drivers)."""
+
+    kinds: np.ndarray
+    gear: np.ndarray
+    damping: np.ndarray
+    tracking_steps: int
+    kv_over_kp: np.ndarray
+    all_motors: bool
+    act64: np.ndarray
+    gear64: np.ndarray
+
+
+_STATIC: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _static(world: World, tracking_period: float) -> _Static:
+    """The model-derived part of a driver of ``world`` (cached per world and period)."""
+    per_world = _STATIC.setdefault(world, {})
+    static = per_world.get(tracking_period)
+    if static is not None:
+        return static
+    m = world.model
+    act = world.index.actuator
+    kinds = np.array([r.actuator_kind for r in world.robots])
+    gear = np.where(act >= 0, m.actuator_gear[np.maximum(act, 0), 0], 1.0)
+    gear = np.where(np.abs(gear) > 1e-12, gear, 1.0)
+    steps = max(1, int(round(tracking_period / m.opt.timestep)))
+    acts = np.maximum(act, 0)
+    kp = m.actuator_gainprm[acts, 0]
+    kv = -m.actuator_biasprm[acts, 2]
+    static = per_world[tracking_period] = _Static(
+        kinds=kinds,
+        gear=gear,
+        damping=m.dof_damping[world.index.dof],  # (n, 3)
+        tracking_steps=min(steps, world.substeps),
+        kv_over_kp=np.where(np.abs(kp) > 1e-12, kv / np.where(kp == 0, 1, kp), 0.0),
+        all_motors=bool(np.all(kinds == ACTUATOR_MOTOR)) and bool(np.all(act[:, :2] >= 0)),
+        act64=np.ascontiguousarray(act, dtype=np.int64),
+        gear64=np.ascontiguousarray(gear, dtype=np.float64),
+    )
+    for a in static:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return static
+
+
 class ActuatorDriver:
     """Writes ``data.ctrl`` for every agent of a world from forces or joint-velocity targets."""
 
     def __init__(self, world: World, tracking_period: float = 0.02) -> None:
         self.world = world
         m, d = world.model, world.data
-        idx = world.index
-        self.kinds = np.array([r.actuator_kind for r in world.robots])
-        self.act = idx.actuator
-        self.dof = idx.dof
-        self.qpos = idx.qpos
-        gear = np.where(self.act >= 0, m.actuator_gear[np.maximum(self.act, 0), 0], 1.0)
-        self.gear = np.where(np.abs(gear) > 1e-12, gear, 1.0)
+        static = _static(world, tracking_period)
+        self.kinds = static.kinds
+        self.act = world.index.actuator
+        self.dof = world.index.dof
+        self.qpos = world.index.qpos
+        self.gear = static.gear
         mujoco.mj_forward(m, d)
-        self.inertia = _mass_matrix_diagonal(m, d)[self.dof]  # (n, 3)
-        self.damping = m.dof_damping[self.dof]  # (n, 3)
-        steps = max(1, int(round(tracking_period / m.opt.timestep)))
-        self.tracking_steps = min(steps, world.substeps)
+        self.inertia = _mass_matrix_diagonal(m, d)[self.dof]  # (n, 3), at the current state
+        self.damping = static.damping
+        self.tracking_steps = static.tracking_steps
         self.masses = world.masses
         self._qdot_target: np.ndarray | None = None
         self._tracked = np.zeros(world.n_agents, dtype=bool)
         self._qref = np.full((world.n_agents, 3), np.nan)
-        acts = np.maximum(self.act, 0)
-        kp = m.actuator_gainprm[acts, 0]
-        kv = -m.actuator_biasprm[acts, 2]
-        self.kv_over_kp = np.where(np.abs(kp) > 1e-12, kv / np.where(kp == 0, 1, kp), 0.0)
-        self._all_motors = bool(np.all(self.kinds == ACTUATOR_MOTOR)) and bool(
-            np.all(self.act[:, :2] >= 0)
-        )
+        self.kv_over_kp = static.kv_over_kp
+        self._all_motors = static.all_motors
         self._any_tracked = False
         # Made once for the motor fast path (each MjData attribute access builds a new array).
         self._ctrl = d.ctrl
-        self._act64 = np.ascontiguousarray(self.act, dtype=np.int64)
-        self._gear64 = np.ascontiguousarray(self.gear, dtype=np.float64)
+        self._act64 = static.act64
+        self._gear64 = static.gear64
 
     def _set(self, agents: np.ndarray, cols: slice, values: np.ndarray) -> None:
         acts = self.act[agents, cols]

@@ -79,7 +79,10 @@ def stack_params(params: list[SocialForceParams]) -> dict[str, np.ndarray]:
     The extra key ``_anisotropic`` records whether any c differs from 1 (else the field-of-view
     weighting, a no-op, is skipped).
     """
-    out = {name: np.array([getattr(p, name) for p in params], dtype=float) for name in _FIELDS}
+    table = np.ascontiguousarray(
+        np.array([[getattr(p, name) for name in _FIELDS] for p in params], dtype=float)
+        .reshape(len(params), len(_FIELDS)).T)
+    out = dict(zip(_FIELDS, table, strict=True))  # rows: contiguous (n,) views
     out["_anisotropic"] = bool(np.any(out["c"] != 1.0))
     return out
 

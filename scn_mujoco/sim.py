@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from scn_mujoco._loop_kernels import read_step
+from scn_mujoco.arenas import Arena
 from scn_mujoco.controllers.actuation import ActuatorDriver
 from scn_mujoco.controllers.base import Command, Observation, PlanarForce, PlanarVelocity, Policy
 from scn_mujoco.controllers.velocity import VelocityController
@@ -362,7 +363,7 @@ class Simulator:
             policies=list(self.policy_names),
             arena=w.arena.name,
             radii=w.footprint_radii.copy(),
-            outline=w.arena.outline(),
+            outline=_outline(w.arena),
             seed=sc.seed,
             robots=[r.name for r in w.robots],
             arrival_rule=self.arrival_rule,
@@ -392,6 +393,22 @@ def _one_agent(cmd: Command) -> Command:
         return PlanarForce(f[None])
     raise ConfigError(f"an override must be a PlanarVelocity or PlanarForce, got"
                       f" {type(cmd).__name__}")
+
+
+_OUTLINES: dict = {}
+
+
+def _outline(arena: Arena) -> np.ndarray:
+    """``arena.outline()`` (a copy; computed once per arena)."""
+    try:
+        outline = _OUTLINES.get(arena)
+    except TypeError:  # an unhashable arena
+        return arena.outline()
+    if outline is None:
+        if len(_OUTLINES) >= 16:
+            _OUTLINES.clear()
+        outline = _OUTLINES[arena] = arena.outline()
+    return outline.copy()
 
 
 _WORLDS: dict[tuple, World] = {}
