@@ -178,6 +178,11 @@ class ActuatorDriver:
         self._any_tracked = bool(self._tracked.any())
 
     @property
+    def motors_only(self) -> bool:
+        """Every agent's planar slides are driven by motor actuators (forces go straight on)."""
+        return self._all_motors
+
+    @property
     def needs_tracking(self) -> bool:
         """Whether some agent's actuators need feedback updates inside the control step."""
         return self._any_tracked

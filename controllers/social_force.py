@@ -236,6 +236,18 @@ class SocialForce:
         force = obs.masses[agents, None] * (v_next - obs.velocities[agents]) / obs.dt
         return PlanarForce(force)
 
+    def scene_forces(self, positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray,
+                     absent: np.ndarray, agents: np.ndarray, masses: np.ndarray, dt: float
+                     ) -> np.ndarray | None:
+        """:meth:`act` from the scene's arrays, for loops that skip building an Observation:
+        the forces (m, 2) [N] of ``agents``, or None where the compiled kernel does not apply
+        (then call :meth:`act`). Arrays as in :class:`Observation` (``absent`` its
+        ``absent``), float64, ``agents`` int64; bit for bit what :meth:`act` returns."""
+        kernel = self._kernel
+        if kernel is None or positions.shape != kernel.shape:
+            return None
+        return kernel.step(positions, velocities, goals, absent, agents, masses, dt)[1]
+
     def _compiled(self, obs: Observation, agents: np.ndarray) -> np.ndarray | None:
         """Velocities and forces (2, m, 2) from the compiled kernel (bit for bit the numpy
         path's), or None where it does not apply."""

@@ -49,6 +49,9 @@ _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 #: No agents (an empty index array, shared; read-only).
 _NO_AGENTS = np.zeros(0, dtype=np.int64)
 _NO_AGENTS.flags.writeable = False
+#: No contacts (shape (0, 3), shared; read-only).
+_NO_CONTACTS = np.zeros((0, 3))
+_NO_CONTACTS.flags.writeable = False
 
 
 class StepResult(NamedTuple):
@@ -147,7 +150,13 @@ class Simulator:
         self._newly = np.zeros(world.n_agents, dtype=bool)
         self._stay_left = np.zeros(world.n_agents, dtype=bool)
         self._stay_left.flags.writeable = False
-        self._active: list[tuple[Policy, np.ndarray, np.ndarray]] | None = None
+        self._active: list[tuple[Policy, np.ndarray, np.ndarray, object]] | None = None
+        # Policies that take the scene's arrays directly (``scene_forces``, the social force):
+        # only where the arrays have the dtypes it needs and the robots are motor-driven.
+        arrays_ok = (world.goals.dtype == np.float64 and world.masses.dtype == np.float64
+                     and self.driver.motors_only)
+        self._scene_forces = [getattr(p, "scene_forces", None) if arrays_ok else None
+                              for p, _ in self.groups]
         self._stopped = _NO_AGENTS
         self._neg_mass = np.zeros((0, 1))
         self._all_arrived = False
@@ -178,7 +187,9 @@ class Simulator:
         """Rebuild what depends on who has arrived: each policy's active agents, the agents
         that brake, whether all have arrived."""
         arrived = self.recorder.arrived
-        self._active = [(p, agents, agents[~arrived[agents]]) for p, agents in self.groups]
+        self._active = [(p, agents, agents[~arrived[agents]].astype(np.int64), fast)
+                        for (p, agents), fast in zip(self.groups, self._scene_forces,
+                                                     strict=True)]
         self._stopped = np.flatnonzero(arrived)
         self._neg_mass = -self.world.masses[self._stopped, None]
         self._all_arrived = bool(arrived.all())
@@ -243,15 +254,23 @@ class Simulator:
         k = self.k
         dt = w.dt
         rec = self.recorder
-        obs = self.observation()
         driver = self.driver
         if overrides:
-            self._act_with_overrides(obs, overrides)
+            self._act_with_overrides(self.observation(), overrides)
         else:
-            for policy, agents, active in self._active:
+            absent = None
+            for policy, agents, active, fast in self._active:
                 if len(active) == 0:
                     continue
-                cmd = policy.act(obs, active)
+                if fast is not None:  # the scene's arrays, no Observation (same forces)
+                    if absent is None:
+                        absent = rec.arrived if self.arrival_rule == "leave" else self._stay_left
+                    force = fast(rec.positions[k], rec.velocities[k], w.goals, absent, active,
+                                 w.masses, dt)
+                    if force is not None:
+                        driver.apply_forces(active, force, dt)
+                        continue
+                cmd = policy.act(self.observation(), active)
                 info = getattr(policy, "last_info", None)
                 if info:
                     rec.log_info(k, int(agents[0]), info)
@@ -301,8 +320,10 @@ class Simulator:
             contacts = np.array([(a, b, depth) for (a, b), depth in step_contacts.items()],
                                 dtype=float).reshape(-1, 3)
         else:
-            contacts = np.zeros((0, 3))
-        return StepResult(self.k, contacts, arrived_now, self._all_arrived, self.truncated)
+            contacts = _NO_CONTACTS
+        done_now = self._all_arrived
+        return StepResult(k + 1, contacts, arrived_now, done_now,
+                          k + 1 >= self.max_steps and not done_now)
 
     def _act_with_overrides(self, obs: Observation, overrides: Mapping[int, Command]) -> None:
         """Ask the policies for the agents without an override, then apply the overrides."""

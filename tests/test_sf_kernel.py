@@ -103,3 +103,29 @@ def test_anisotropic_field_of_view_uses_the_reference() -> None:
     iso = social_accelerations(pos, vel, goals, stack_params([SocialForceParams()] * n), arena,
                                ignore=ignore)
     assert not np.array_equal(acc, iso)  # the weighting is really applied
+
+
+class _ObservationOnly(SocialForce):
+    """The same policy without the array entry point (the loop builds an Observation)."""
+
+    scene_forces = None
+
+
+@pytest.mark.parametrize("arrival", ["leave", "stay"])
+def test_loop_without_observations_gives_the_same_episode(arrival: str) -> None:
+    from scn_mujoco.robots import load_robot
+    from scn_mujoco.scenarios import scenario_from_seed
+    from scn_mujoco.sim import Simulator
+    from scn_mujoco.world import World
+
+    arena = make_arena("hallway")
+    n = 3
+    sc = scenario_from_seed(arena, n, 5)
+    world = World(arena, [load_robot("disc")] * n, sc.starts, sc.goals)
+    fast = SocialForce(arena, list(sc.sf_params))
+    slow = _ObservationOnly(arena, list(sc.sf_params))
+    a = Simulator(world, [fast] * n, sc, arrival=arrival).run()
+    b = Simulator(world, [slow] * n, sc, arrival=arrival).run()
+    assert (a.arrival_steps >= 0).any()  # arrivals happened (brakes, arrival rule)
+    for field in ("positions", "velocities", "contacts", "arrival_steps"):
+        assert np.array_equal(_bits(getattr(a, field)), _bits(getattr(b, field))), field
