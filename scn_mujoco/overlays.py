@@ -2,16 +2,20 @@
 
 An overlay is any callable ``overlay(scene, t)``: it gets the :class:`mujoco.MjvScene` of a
 frame after ``update_scene`` (the world's geoms, posed at sim time ``t`` [s]) and before it is
-drawn, and may change those geoms or append new ones (:func:`add_geom`). A
-:class:`~scn_mujoco.render.Replay` calls its list ``Replay.overlays`` in order for every frame:
-first the built-in overlays below (those its options turn on), then the user's.
+drawn, and may change those geoms or append new ones (:func:`add_geom`). An overlay may also
+have a method ``paint(frame, t)``: it is called with the finished frame (upright (H, W, 3)
+uint8, writable) after it is read back, for marks cheaper on pixels than through OpenGL (text).
+A :class:`~scn_mujoco.render.Replay` calls its list ``Replay.overlays`` in order for every frame
+(the scene calls, then the ``paint`` calls): first the built-in overlays below (those its
+options turn on), then the user's.
 
 Built-ins (each bound to its replay, whose posed positions ``Replay.xy`` it reads):
 
 * :class:`ArrivedDimming`: agents that have reached their goal drawn faded into the floor colour;
 * :class:`Trails`: a line per control step through each agent's last ``trail_steps``
   positions, fading with age;
-* :class:`Labels`: each agent's index and policy next to it, the sim time in a corner.
+* :class:`Labels`: each agent's index and policy next to it, the sim time in a corner (painted
+  into the frame from glyphs MuJoCo drew once, :mod:`scn_mujoco.text`).
 
 They are cheap (a frame's trails, labels and dimming cost tens of microseconds of Python): every
 trail segment's pose, size and colour is computed once per agent and control step when the
@@ -27,6 +31,8 @@ import mujoco
 import numpy as np
 
 from scn_mujoco.errors import RenderError
+from scn_mujoco.text import GlyphSet, Projection, projection
+from scn_mujoco.text import paint as paint_sprite
 
 if TYPE_CHECKING:
     from scn_mujoco.render import Replay
@@ -43,8 +49,6 @@ TRAIL_FADE = (0.9, 0.9, 0.87, 1.0)
 ARRIVED_FADE = 0.55
 #: Segments shorter than this (|dx| + |dy| [m]) are not drawn.
 MIN_SEGMENT = 1e-4
-#: Colour of the text labels (RGBA).
-LABEL_RGBA = (0.05, 0.05, 0.05, 1.0)
 
 _EYE = np.eye(3).reshape(-1)
 _ZERO = np.zeros(3)
@@ -239,25 +243,37 @@ class Labels:
     when the overlay is made: bases move in the plane), offset (+0.3, +0.2) m from the posed
     position; the time stamp sits in the camera frame, 2 m in front of the camera.
 
+    The text looks as MuJoCo draws label geoms (white glyphs in a black outline, the replay's
+    font) but is painted into the finished frame (:meth:`paint`) from glyphs MuJoCo drew once
+    when the overlay was made (:class:`scn_mujoco.text.GlyphSet`): through OpenGL every
+    character costs two bitmap draws that stall llvmpipe's rasterizer. The scene call works
+    out where this frame's strings go; :meth:`paint` puts them there.
+
     Args:
-        replay: the replay whose policies, posed positions, camera and frame size it reads.
+        replay: the replay whose policies, posed positions, camera, frame size and renderer
+            (to capture the glyphs with) it reads.
     """
+
+    #: Characters a time stamp is made of.
+    TIME_CHARS = "t= .-0123456789s"
 
     def __init__(self, replay: Replay) -> None:
         self.replay = replay
         self.names = [f"{i} {p}" for i, p in enumerate(replay.traj.policies)]
-        self._rgba = np.asarray(LABEL_RGBA, dtype=np.float32)
-        self._kind = int(mujoco.mjtGeom.mjGEOM_LABEL)
         # Label height: above the highest agent body (bases move in the plane only, so their
         # height is that of the replay's data as made).
         z = float(np.max(replay.data.xpos[np.asarray(replay.world.index.body), 2])) + 0.35
-        self._pos = np.full((len(self.names), 3), z)
-        self._pos_xy = self._pos[:, :2]
+        #: World anchors [m] of this frame's strings, (1 + n, 3): the time stamp, then agents.
+        self.anchors = np.full((len(self.names) + 1, 3), z)
         self._offset = np.array([0.3, 0.2])
-        self._rows = list(self._pos)
         m, cam = replay.model, replay.camera_id
         self._fixed_camera = int(m.cam_bodyid[cam]) == 0
         self._corner: np.ndarray | None = None
+        self._projection: Projection | None = None
+        self.glyphs = GlyphSet(replay.renderer, replay.data, cam, replay.option,
+                               "".join(self.names) + self.TIME_CHARS)
+        self._sprites = [self.glyphs.sprite(name) for name in self.names]
+        self._pending: list[tuple[object, float, float]] = []
 
     def corner(self) -> np.ndarray:
         """Where the time stamp goes, (3,) [m]: near the top-left corner of the camera's view."""
@@ -270,23 +286,27 @@ class Labels:
             -axes[:, 2] + half * (-0.96 * aspect * axes[:, 0] + 0.86 * axes[:, 1])
         )
 
+    def text(self, t: float) -> list[str]:
+        """The strings of the frame at sim time ``t`` [s], in :attr:`anchors` order."""
+        return [f"t = {t:.1f} s", *self.names]
+
     def __call__(self, scene: mujoco.MjvScene, t: float) -> None:
         rp = self.replay
-        corner = self._corner
-        if corner is None:
-            corner = self.corner()
+        corner, proj = self._corner, self._projection
+        if corner is None or proj is None:  # a fixed camera keeps both
+            corner, proj = self.corner(), projection(scene, rp.width, rp.height)
             if self._fixed_camera:
-                self._corner = corner
-        init, kind, rgba = mujoco.mjv_initGeom, self._kind, self._rgba
-        geom = add_geom(scene)
-        if geom is None:
-            return
-        init(geom, kind, _ZERO, corner, _EYE, rgba)
-        geom.label = f"t = {t:.1f} s"
-        np.add(rp.xy, self._offset, out=self._pos_xy)
-        for row, name in zip(self._rows, self.names, strict=True):
-            geom = add_geom(scene)
-            if geom is None:
-                return
-            init(geom, kind, _ZERO, row, _EYE, rgba)
-            geom.label = name
+                self._corner, self._projection = corner, proj
+        self.anchors[0] = corner
+        np.add(rp.xy, self._offset, out=self.anchors[1:, :2])
+        x, y, visible = proj(self.anchors)
+        sprites = [self.glyphs.sprite(f"t = {t:.1f} s"), *self._sprites]
+        self._pending = [(sp, px, py) for sp, px, py, ok
+                         in zip(sprites, x.tolist(), y.tolist(), visible.tolist(), strict=True)
+                         if ok]
+
+    def paint(self, frame: np.ndarray, t: float) -> None:
+        """Paint the strings placed by the last scene call into the frame, upright (H, W, 3)
+        uint8."""
+        for sprite, x, y in self._pending:
+            paint_sprite(frame, sprite, x, y)

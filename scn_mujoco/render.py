@@ -2,8 +2,9 @@
 
 A :class:`Replay` poses a private copy of the world's model at any time of a
 :class:`~scn_mujoco.trajectory.Trajectory` (the agents' planar slide joints set from the
-recorded base positions, then ``mj_forward``) and renders it with :class:`mujoco.Renderer`
-(closed after use). What a frame shows:
+recorded base positions, then ``mj_forward``) and renders it offscreen
+(:class:`scn_mujoco.offscreen.OffscreenRenderer`, MuJoCo's own renderer reading into reused
+buffers; closed after use). What a frame shows:
 
 * the arena (floor, walls) from the arena's ``top`` camera (straight down) or its
   ``perspective`` camera;
@@ -45,6 +46,7 @@ import numpy as np
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.io import current_umask
+from scn_mujoco.offscreen import OffscreenRenderer
 from scn_mujoco.overlays import (  # noqa: F401  (re-exported: the overlay constants' old home)
     ARRIVED_FADE,
     TRAIL_FADE,
@@ -250,8 +252,9 @@ class Replay:
         overlays: every overlay a frame goes through, in order: the built-ins the options turn
             on (:class:`~scn_mujoco.overlays.ArrivedDimming`, :class:`~scn_mujoco.overlays.Trails`,
             :class:`~scn_mujoco.overlays.Labels`), then the user's. Each is called as
-            ``overlay(scene, t)`` after ``update_scene`` and before the scene is drawn; the list
-            may be edited.
+            ``overlay(scene, t)`` after ``update_scene`` and before the scene is drawn, and those
+            with a ``paint(frame, t)`` method are then called with the finished upright frame;
+            the list may be edited.
         xy: the agents' positions (n, 2) [m] as last posed (:meth:`pose`).
         pixels_per_metre: frame pixels per metre on the floor at the centre of the view [px/m].
     """
@@ -311,23 +314,28 @@ class Replay:
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = 0
         self.option.geomgroup[[0, 1, 2]] = 1  # world, robot visuals, goal markers
-        builtins: list[Overlay] = []
-        if dim_arrived:
-            builtins.append(ArrivedDimming(self))
-        if self.trail_steps > 0:
-            builtins.append(Trails(self, self.trail_steps))
-        if self.labels:
-            builtins.append(Labels(self))
-        self.overlays: list[Overlay] = [*builtins, *user_overlays]
         try:
             font = mujoco.mjtFontScale.mjFONTSCALE_100 if self.width <= 800 else (
                 mujoco.mjtFontScale.mjFONTSCALE_150)
-            self.renderer = mujoco.Renderer(m, self.height, self.width, font_scale=font)
+            self.renderer: OffscreenRenderer | None = OffscreenRenderer(
+                m, self.height, self.width, font_scale=font)
         except Exception as exc:
             raise RenderError(
                 f"cannot create a {self.width}x{self.height} offscreen renderer with"
                 f" MUJOCO_GL={gl_platform()} ({_first_line(exc)}); {_install_hint(gl_platform())}"
             ) from None
+        try:
+            builtins: list[Overlay] = []
+            if dim_arrived:
+                builtins.append(ArrivedDimming(self))
+            if self.trail_steps > 0:
+                builtins.append(Trails(self, self.trail_steps))
+            if self.labels:
+                builtins.append(Labels(self))  # captures its glyphs with the renderer
+        except BaseException:
+            self.close()
+            raise
+        self.overlays: list[Overlay] = [*builtins, *user_overlays]
 
     # -- context management --------------------------------------------------------------------
     def close(self) -> None:
@@ -358,8 +366,8 @@ class Replay:
         self.xy = xy
         return xy
 
-    def render(self, t: float) -> np.ndarray:
-        """The frame at sim time ``t`` [s]: uint8 RGB of shape (height, width, 3)."""
+    def _draw_scene(self, t: float) -> OffscreenRenderer:
+        """Pose the agents at ``t``, fill the scene and run every overlay on it."""
         if self.renderer is None:
             raise RenderError("the renderer is closed")
         self.pose(t)
@@ -368,7 +376,30 @@ class Replay:
         scene = r.scene
         for overlay in self.overlays:
             overlay(scene, t)
-        return r.render()
+        return r
+
+    def _paint(self, frame: np.ndarray, t: float) -> None:
+        """Run the overlays' ``paint`` step on the finished, upright frame."""
+        for overlay in self.overlays:
+            paint = getattr(overlay, "paint", None)
+            if paint is not None:
+                paint(frame, t)
+
+    def render(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """The frame at sim time ``t`` [s]: uint8 RGB of shape (height, width, 3), in ``out``
+        when given (else a new array)."""
+        frame = self._draw_scene(t).render(out)
+        self._paint(frame, t)
+        return frame
+
+    def render_bottom_up(self, t: float) -> np.ndarray:
+        """The frame at sim time ``t`` [s] with its bottom row first (OpenGL's order), (height,
+        width, 3) uint8: the renderer's own buffer, overwritten by the next frame. For a
+        consumer that flips for free (:class:`scn_mujoco.video.H264Writer` with
+        ``bottom_up=True``)."""
+        raw = self._draw_scene(t).render_bottom_up()
+        self._paint(raw[::-1], t)
+        return raw
 
     def frames(self, times: np.ndarray) -> Iterator[np.ndarray]:
         """Frames at the given sim times [s], each (height, width, 3) uint8."""
@@ -377,11 +408,13 @@ class Replay:
 
 
 def _even(frame: np.ndarray) -> np.ndarray:
-    """Pad an odd-sized frame by one edge row/column (yuv420p needs even sizes)."""
+    """Pad an odd-sized bottom-up frame (OpenGL's row order) by one edge row at the image's
+    bottom (the array's first row) and/or one edge column at its right (yuv420p needs even
+    sizes)."""
     h, w = frame.shape[:2]
     if h % 2 == 0 and w % 2 == 0:
         return frame
-    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+    return np.pad(frame, ((h % 2, 0), (0, w % 2), (0, 0)), mode="edge")
 
 
 def write_video(
@@ -404,8 +437,9 @@ def write_video(
     """Render ``traj`` to an H.264 mp4 at ``path`` (written to a temporary file, then renamed).
 
     Frames are rendered here and encoded by ffmpeg in its own process at the same time
-    (:class:`scn_mujoco.video.H264Writer`); the finished file is read back and its frames
-    counted before the rename.
+    (:class:`scn_mujoco.video.H264Writer`; frames go as OpenGL stores them, bottom row first,
+    and ffmpeg turns them upright); the finished file is read back and its frames counted
+    before the rename.
 
     Args:
         traj: the episode; world: the world it ran in (see :class:`Replay`).
@@ -441,12 +475,12 @@ def write_video(
         with Replay(traj, world, width=width, height=height, camera=camera,
                     trail_steps=trail_steps, labels=labels, samples=samples,
                     overlay=overlay, dim_arrived=dim_arrived) as replay, \
-                H264Writer(tmp, size, fps, name=path) as writer:
+                H264Writer(tmp, size, fps, name=path, bottom_up=True) as writer:
             bar = tqdm(times, desc=f"video {path.name}", unit="frame", leave=False,
                        disable=None if progress is None else not progress)
             for t in bar:
                 t0 = time.perf_counter()
-                frame = replay.render(float(t))
+                frame = replay.render_bottom_up(float(t))
                 render_s += time.perf_counter() - t0
                 writer.write(_even(frame))
         verify_video(tmp, path, len(times))

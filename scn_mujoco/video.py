@@ -1,14 +1,21 @@
 """H.264 mp4 output: RGB frames piped to ffmpeg in a separate process, then read back.
 
 ffmpeg is imageio-ffmpeg's binary (there is no system ffmpeg). Encoder settings: libx264,
-preset :data:`DEFAULT_PRESET` (``veryfast``: at CRF 15 its files of our top-down scenes are as
-small as the default ``medium``'s for ~35 % less encoding CPU) with :data:`X264_PARAMS`, CRF
-:data:`DEFAULT_CRF` (15, what imageio's ``quality=7`` gave before), ``yuv420p`` so that every
-player opens the file, and x264's own thread count.
+preset :data:`DEFAULT_PRESET` (``ultrafast``) with :data:`X264_PARAMS` (one encoding thread),
+CRF :data:`DEFAULT_CRF` (15, what imageio's ``quality=7`` gave before), ``yuv420p`` and the
+index at the front of the file (``+faststart``) so that every player, browsers included, opens
+it. On our top-down scenes (a still floor, small moving discs and lines) ``ultrafast`` takes
+~40 % less encoding CPU than the tuned ``veryfast`` used before, for files ~3x larger (still
+under 100 kB a second of 640x480 video at 25 frames/s); ``superfast`` saves nothing over the
+tuned ``veryfast``. ``ultrafast`` turns off CABAC, B-frames and the deblocking filter: the
+stream is Constrained Baseline H.264, the profile every decoder supports.
 
 Render and encode overlap: the pipe to ffmpeg is enlarged to hold whole frames (Linux
 ``F_SETPIPE_SZ``, up to ``/proc/sys/fs/pipe-max-size``), so writing a frame returns as soon as it
 is in the pipe and the next frame renders while ffmpeg converts and encodes the last one.
+Frames may arrive bottom row first, as OpenGL stores them (``bottom_up=True``): ffmpeg's
+``vflip`` filter turns them upright for free (it negates the row stride), which spares the
+renderer a copy of every frame.
 A finished file is re-opened and its frames counted from its index (:func:`verify_video`,
 :func:`mp4_frame_count`) before the caller renames it into place.
 """
@@ -30,12 +37,11 @@ import numpy as np
 from scn_mujoco.errors import RenderError
 
 #: x264 preset (speed / compression trade-off) and constant-rate factor (quality, lower = better).
-DEFAULT_PRESET = "veryfast"
+DEFAULT_PRESET = "ultrafast"
 DEFAULT_CRF = 15
-#: x264 options on top of the preset: diamond motion search, the fastest sub-pixel refinement
-#: and a 5-frame rate-control look-ahead take ~10 % less encoding CPU than plain ``veryfast``
-#: for a file 2 % larger (our scenes: a still floor, small moving discs and lines).
-X264_PARAMS = "me=dia:subme=1:rc-lookahead=5"
+#: x264 options on top of the preset: one encoding thread (x264's frame threads cost ~10 % more
+#: CPU in all, and the renderer already keeps the other core busy).
+X264_PARAMS = "threads=1"
 #: Seconds ffmpeg may take to finish the file after its input ends.
 FINISH_TIMEOUT_S = 120.0
 
@@ -89,6 +95,7 @@ class H264Writer:
         name: the path to name in error messages (the final one; default ``path``).
         preset, crf, x264_params: x264 settings (see :data:`DEFAULT_PRESET`,
             :data:`DEFAULT_CRF`, :data:`X264_PARAMS`; "" for none).
+        bottom_up: frames come bottom row first (OpenGL's order); ffmpeg flips them.
 
     Raises:
         RenderError: ffmpeg cannot be started, or fails while writing (the message names
@@ -97,7 +104,8 @@ class H264Writer:
 
     def __init__(self, path: str | Path, size: tuple[int, int], fps: float, *,
                  name: str | Path | None = None, preset: str = DEFAULT_PRESET,
-                 crf: int = DEFAULT_CRF, x264_params: str = X264_PARAMS) -> None:
+                 crf: int = DEFAULT_CRF, x264_params: str = X264_PARAMS,
+                 bottom_up: bool = False) -> None:
         import imageio_ffmpeg
 
         w, h = (int(v) for v in size)
@@ -112,10 +120,10 @@ class H264Writer:
         cmd = [
             imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error",
             "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", f"{float(fps):.6g}",
-            "-i", "pipe:0", "-an",
+            "-i", "pipe:0", "-an", *(["-vf", "vflip"] if bottom_up else []),
             "-c:v", "libx264", "-preset", preset, "-crf", str(int(crf)), "-pix_fmt", "yuv420p",
             *(["-x264-params", x264_params] if x264_params else []),
-            "-f", "mp4", str(path),
+            "-movflags", "+faststart", "-f", "mp4", str(path),
         ]
         self._err = tempfile.TemporaryFile()
         try:
@@ -135,7 +143,8 @@ class H264Writer:
         return RenderError(f"cannot write video {self.name}: {detail}{free_space_hint(self.name)}")
 
     def write(self, frame: np.ndarray) -> None:
-        """Send one frame, uint8 (height, width, 3) RGB; blocks only while the pipe is full."""
+        """Send one frame, uint8 (height, width, 3) RGB (bottom row first if the writer was made
+        with ``bottom_up``); blocks only while the pipe is full."""
         if frame.shape != self._shape or frame.dtype != np.uint8:
             raise RenderError(f"a frame must be uint8 of shape {self._shape}, got"
                               f" {frame.dtype} {frame.shape}")

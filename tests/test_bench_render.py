@@ -18,16 +18,19 @@ def test_bench_render_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
     rep = json.loads(out.read_text())
     assert rep["overlays"] == ["ArrivedDimming", "Trails", "Labels"]
     assert rep["control_steps"] == 3 and rep["frames"] == 6 and rep["size"] == "320x240"
-    for fig in (rep["overlay_renderer"], rep["video"]["write_video"],
+    for fig in (rep["overlay_renderer"], rep["video"]["write_video"], rep["overlays_off"],
+                rep["overlay_share"]["wall"]["overlay_renderer"],
+                rep["overlay_share"]["cpu_time"]["overlay_renderer"],
                 rep["cpu_time"]["overlay_renderer"], rep["video"]["cpu_time"]["write_video"]):
         r = fig["ratio"]
         assert 0 < r["min"] <= r["median"] <= r["max"] and len(fig["ratios"]) == 3
-    assert rep["overlay_geoms_per_frame"] > 3  # labels (3) and trails were added
+    assert rep["overlay_geoms_per_frame"] > 3  # trails were added (labels are painted)
     assert rep["video"]["frames"] == 16 and rep["video"]["bytes"] > 0
     fps = rep["video"]["write_video_frames_per_s"]
     assert 0 < fps["min"] <= fps["median"] <= fps["max"]
     text = capsys.readouterr().out
     assert "of the bare renderer (min / median / max" in text and "write_video" in text
+    assert "of the same replay with overlays off" in text
 
 
 @pytest.mark.parametrize("argv", [

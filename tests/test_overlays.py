@@ -142,6 +142,42 @@ def test_labels_are_drawn(run) -> None:
         assert not any(isinstance(o, Labels) for o in replay.overlays)
 
 
+class MujocoLabels:
+    """The old way: the same strings as label geoms at the same anchors, drawn by MuJoCo."""
+
+    def __init__(self, labels: Labels) -> None:
+        self.labels = labels
+
+    def __call__(self, scene: mujoco.MjvScene, t: float) -> None:
+        for anchor, text in zip(self.labels.anchors.copy(), self.labels.text(t), strict=True):
+            geom = add_geom(scene)
+            mujoco.mjv_initGeom(geom, int(mujoco.mjtGeom.mjGEOM_LABEL), np.zeros(3), anchor,
+                                np.eye(3).ravel(), np.ones(4, dtype=np.float32))
+            geom.label = text
+
+
+@pytest.mark.parametrize("camera", ["top", "perspective"])
+def test_painted_labels_match_mujocos_own_label_text(run, camera: str) -> None:
+    traj, world = run
+    for t in (0.0, 1.0, STEPS * traj.dt):
+        with Replay(traj, world, width=W, height=H, camera=camera, trail_steps=0,
+                    dim_arrived=False) as replay:
+            labels = replay.overlays[0]
+            assert isinstance(labels, Labels)
+            painted = replay.render(t)
+            bottom_up = replay.render_bottom_up(t)[::-1].copy()
+            # The same frame drawn by MuJoCo: the label geoms at this frame's anchors.
+            replay.overlays = [MujocoLabels(labels)]
+            drawn = replay.render(t)
+            replay.overlays = []
+            bare = replay.render(t)
+        text = np.any(drawn != bare, axis=2)
+        assert text.sum() >= 100  # every string drawn, outline and glyphs
+        wrong = np.any(painted != drawn, axis=2)
+        assert wrong.sum() <= 0.01 * text.sum(), (t, wrong.sum(), text.sum())
+        np.testing.assert_array_equal(bottom_up, painted)
+
+
 def test_arrived_agents_are_dimmed(run) -> None:
     traj, world = run
     arrived = dataclasses.replace(traj, arrival_steps=np.array([0, -1]))  # agent 0 at t = 0

@@ -16,6 +16,7 @@ import pytest
 from scn_mujoco import render
 from scn_mujoco.arenas import make_arena
 from scn_mujoco.errors import RenderError
+from scn_mujoco.offscreen import OffscreenRenderer
 from scn_mujoco.policies import make_policies
 from scn_mujoco.render import Replay, check_gl, frame_times, interpolate_positions, write_video
 from scn_mujoco.robots import load_robot
@@ -110,6 +111,35 @@ def test_odd_size_and_perspective_camera(hallway_run, tmp_path: Path) -> None:
     finally:
         reader.close()
     assert frame.shape == (62, 82, 3)  # padded to even for yuv420p
+    with Replay(short, world, width=81, height=61, camera="perspective") as replay:
+        upright = replay.render(0.0).astype(float)
+    # Upright (ffmpeg flipped the bottom-up frames), padded at the bottom and the right edge.
+    err = np.abs(frame[:61, :81].astype(float) - upright).mean()
+    assert err < 4.0 < np.abs(frame[:61, :81].astype(float) - upright[::-1]).mean()
+    np.testing.assert_allclose(frame[61].astype(float), frame[60].astype(float), atol=12)
+
+
+def test_video_frames_are_upright_and_match_the_replay(hallway_run, tmp_path: Path) -> None:
+    traj, world = hallway_run
+    path = tmp_path / "v.mp4"
+    write_video(traj, world, path, width=W, height=H, fps=5, labels=False, trail_steps=0)
+    reader = iio.get_reader(path)
+    try:
+        frames = [f.astype(float) for f in reader]
+    finally:
+        reader.close()
+    moved = 0.0
+    with Replay(traj, world, width=W, height=H, labels=False, trail_steps=0) as replay:
+        for j in (0, len(frames) - 1):
+            want = replay.render(j / 5.0).astype(float)
+            assert np.abs(frames[j] - want).mean() < 3.0
+            for colour in world.colours[:, :3] * 255:  # each agent where the replay drew it
+                ys, _ = np.nonzero(np.abs(want - colour).max(axis=2) < 30)
+                yv, _ = np.nonzero(np.abs(frames[j] - colour).max(axis=2) < 40)
+                assert ys.size >= 5 and yv.size >= 5
+                assert abs(yv.mean() - ys.mean()) < 1.5
+                moved = max(moved, abs((H - 1 - ys.mean()) - ys.mean()))
+    assert moved > 6.0  # some agent is off the middle row, so a flipped video would fail above
 
 
 def test_unknown_camera_is_rejected(hallway_run) -> None:
@@ -121,10 +151,10 @@ def test_unknown_camera_is_rejected(hallway_run) -> None:
 def test_renderer_is_closed_after_write_and_after_errors(hallway_run, tmp_path: Path,
                                                          monkeypatch) -> None:
     traj, world = hallway_run
-    made: list[mujoco.Renderer] = []
-    closed: list[mujoco.Renderer] = []
+    made: list[OffscreenRenderer] = []
+    closed: list[OffscreenRenderer] = []
 
-    class Tracking(mujoco.Renderer):
+    class Tracking(OffscreenRenderer):
         def __init__(self, *args, **kwargs) -> None:
             super().__init__(*args, **kwargs)
             made.append(self)
@@ -134,7 +164,7 @@ def test_renderer_is_closed_after_write_and_after_errors(hallway_run, tmp_path: 
                 closed.append(self)
             super().close()
 
-    monkeypatch.setattr(render.mujoco, "Renderer", Tracking)
+    monkeypatch.setattr(render, "OffscreenRenderer", Tracking)
     write_video(traj, world, tmp_path / "ok.mp4", width=W, height=H, fps=5)
     assert len(made) == 1 and closed == made
 

@@ -10,7 +10,12 @@ Workload: one seeded social-force episode (atrium, 4 agents, seed 0 by default),
   ``render`` with no overlay. Limit and subject render the same frame times, alternating in
   blocks of ``--block`` frames within each repeat (so that load drift on a shared machine hits
   both alike); a repeat's ratio is the subject's frames/s over the limit's, across its blocks.
-  Also reported: the overlays' own Python time per frame (timed apart, not in the ratio).
+  Also reported: the overlays' own share, the overlay renderer against the same
+  :class:`~scn_mujoco.render.Replay` with every overlay off (same offscreen renderer and
+  read-back), interleaved in the same blocks; and the overlays' own Python time per frame
+  (timed apart, not in the ratio). The replay reads frames into a reused buffer with one copy
+  for the flip (:mod:`scn_mujoco.offscreen`) where ``mujoco.Renderer`` flips through a
+  temporary array, so the first ratio includes that saving and the second does not.
 * **write_video** (subject): frames per wall second of the whole call, end to end (replay
   set-up, rendering, H.264 encoding in ffmpeg, the read-back check, the rename), against the
   bare renderer rendering the same frames just before it, each repeat.
@@ -150,22 +155,25 @@ def bench_render(args: argparse.Namespace) -> int:
     video_times = frame_times(traj.n_steps, traj.dt, 25.0)
     times = np.resize(video_times, args.frames)
     blocks = [times[i : i + args.block] for i in range(0, len(times), args.block)]
-    names = ("bare_renderer", "overlay_renderer")
+    names = ("bare_renderer", "overlays_off", "overlay_renderer")
     rates: dict[str, list[float]] = {k: [] for k in names}
     cpu_rates: dict[str, list[float]] = {k: [] for k in names}
     overlay_us: list[float] = []
     added: list[float] = []
     video_rates: dict[str, list[float]] = {"bare_renderer": [], "write_video": []}
     video_cpu: dict[str, list[float]] = {"bare_renderer": [], "write_video": []}
-    with Replay(traj, world, width=width, height=height, camera=args.camera) as replay:
+    with Replay(traj, world, width=width, height=height, camera=args.camera) as replay, \
+            Replay(traj, world, width=width, height=height, camera=args.camera, trail_steps=0,
+                   labels=False, dim_arrived=False) as plain:
         bare = BareRenderer(replay)
         try:
-            bare.render(0.0), replay.render(0.0)  # warm-up: shaders, first allocations
+            bare.render(0.0), plain.render(0.0), replay.render(0.0)  # warm-up: shaders, buffers
             for _ in range(args.repeats):
                 wall = dict.fromkeys(names, 0.0)
                 cpu = dict.fromkeys(names, 0.0)
                 for block in blocks:
                     for name, fn in (("bare_renderer", bare.render),
+                                     ("overlays_off", plain.render),
                                      ("overlay_renderer", replay.render)):
                         w, c = _timed(fn, block)
                         wall[name] += w
@@ -193,6 +201,8 @@ def bench_render(args: argparse.Namespace) -> int:
             bare.close()
     fig = ratio_figures(rates, "bare_renderer")
     cfig = ratio_figures(cpu_rates, "bare_renderer")
+    share = ratio_figures({k: rates[k] for k in names[1:]}, "overlays_off")
+    cshare = ratio_figures({k: cpu_rates[k] for k in names[1:]}, "overlays_off")
     vfig = ratio_figures(video_rates, "bare_renderer")
     vcfig = ratio_figures(video_cpu, "bare_renderer")
     out = {
@@ -204,11 +214,15 @@ def bench_render(args: argparse.Namespace) -> int:
         **fig,
         "cpu_time": {"note": "the same runs as ratios of frames per CPU second (this process's"
                      " threads and its ffmpeg children), less sensitive to other load", **cfig},
+        "overlay_share": {"note": "the overlay renderer against the same Replay with every"
+                          " overlay off (same renderer and read-back), same blocks",
+                          "wall": share, "cpu_time": cshare},
         "overlay_python_us_per_frame": spread(overlay_us),
         "overlay_geoms_per_frame": statistics.mean(added),
         "video": {"frames": len(video_times), "fps": 25.0, "bytes": video_bytes,
                   "encoder": {"codec": "libx264", "preset": DEFAULT_PRESET, "crf": DEFAULT_CRF,
-                              "x264_params": X264_PARAMS, "pix_fmt": "yuv420p"},
+                              "x264_params": X264_PARAMS, "pix_fmt": "yuv420p",
+                              "movflags": "+faststart"},
                   "write_video_frames_per_s": spread(video_rates["write_video"]), **vfig,
                   "cpu_time": vcfig},
     }
@@ -223,6 +237,11 @@ def bench_render(args: argparse.Namespace) -> int:
     r = cfig["overlay_renderer"]["ratio"]
     print(f"    per CPU second: {r['min']:.2f} / {r['median']:.2f} / {r['max']:.2f}"
           " of the bare renderer")
+    r = share["overlay_renderer"]["ratio"]
+    c = cshare["overlay_renderer"]["ratio"]
+    print(f"    the overlays' own share: {r['min']:.2f} / {r['median']:.2f} / {r['max']:.2f} of the"
+          f" same replay with overlays off (per CPU second {c['min']:.2f} / {c['median']:.2f} /"
+          f" {c['max']:.2f})")
     o = out["overlay_python_us_per_frame"]
     print(f"  overlays' Python: {o['min']:.0f} / {o['median']:.0f} / {o['max']:.0f} us a frame"
           f" (min / median / max), {out['overlay_geoms_per_frame']:.1f} geoms added a frame")
@@ -238,8 +257,10 @@ def bench_render(args: argparse.Namespace) -> int:
 
 
 def _overlay_cost(replay, times: np.ndarray) -> tuple[float, float]:  # noqa: ANN001
-    """The overlays' own time [us] and geoms added, per frame (posed and updated, not drawn)."""
+    """The overlays' own time [us] and geoms added, per frame: their scene calls (posed and
+    updated, not drawn) and their ``paint`` steps (on a scratch frame)."""
     r = replay.renderer
+    scratch = np.zeros((replay.height, replay.width, 3), dtype=np.uint8)
     spent, geoms = 0.0, 0
     for t in times:
         replay.pose(float(t))
@@ -249,6 +270,10 @@ def _overlay_cost(replay, times: np.ndarray) -> tuple[float, float]:  # noqa: AN
         t0 = time.perf_counter()
         for overlay in replay.overlays:
             overlay(scene, float(t))
+        for overlay in replay.overlays:
+            paint = getattr(overlay, "paint", None)
+            if paint is not None:
+                paint(scratch, float(t))
         spent += time.perf_counter() - t0
         geoms += scene.ngeom - n0
     return spent / len(times) * 1e6, geoms / len(times)
