@@ -8,8 +8,10 @@ MuJoCo's public API), with two differences in how a frame leaves OpenGL:
 * the flip from OpenGL's bottom-up row order is a single copy (``out[:] = raw[::-1]``), or is
   skipped altogether by :meth:`OffscreenRenderer.render_bottom_up` for a consumer that flips for
   free (ffmpeg's ``vflip`` filter only negates a stride). ``mujoco.Renderer`` flips in place
-  (``buffer[:] = np.flipud(buffer)``), which numpy performs through a temporary array: ~0.6 ms
-  of a 640x480 frame, about 7 % of what llvmpipe takes to draw our top-down scenes.
+  (``buffer[:] = np.flipud(buffer)``), which numpy performs through a temporary array (with the
+  allocation, 0.65 ms against 0.04 ms for one flipped copy of a 640x480 frame, timed on a loaded
+  machine; the renderer with no overlays draws at 1.02-1.04 of ``mujoco.Renderer`` in
+  ``scn-mujoco bench render``).
 
 The GL platform is the one ``MUJOCO_GL`` names (see :func:`scn_mujoco.render.check_gl`).
 """
