@@ -23,14 +23,16 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from scn_mujoco.arenas import HALLWAY_NORMALS, Arena, Atrium, Hallway
-from scn_mujoco.controllers._sf_kernel import MAX_AGENTS, SceneSocialForce
 from scn_mujoco.controllers.base import Observation, PlanarForce
 from scn_mujoco.errors import ConfigError
+
+if TYPE_CHECKING:
+    from scn_mujoco.controllers._sf_kernel import SceneSocialForce
 
 _EPS = 1e-9
 
@@ -275,7 +277,12 @@ def _c64(a: np.ndarray) -> np.ndarray:
 def scene_kernel(arena: Arena, arrays: dict[str, np.ndarray]) -> SceneSocialForce | None:
     """The compiled single-scene social force for these parameters (``stack_params``), or None
     where :func:`social_accelerations` must be used: the anisotropic field of view (some
-    c != 1), arenas other than the atrium and the hallway, more than ``MAX_AGENTS`` agents."""
+    c != 1), arenas other than the atrium and the hallway, more than ``MAX_AGENTS`` agents.
+
+    The kernel module (numba) is imported here, not with this module: dataset workers use only
+    the batched numpy path and so never load numba (about 60 MB and 0.15 s per worker)."""
+    from scn_mujoco.controllers._sf_kernel import MAX_AGENTS, SceneSocialForce
+
     n = len(arrays["v0"])
     if arrays.get("_anisotropic", True) or np.any(arrays["c"] != 1.0) or not 1 <= n <= MAX_AGENTS:
         return None
