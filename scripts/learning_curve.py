@@ -36,7 +36,9 @@ def points(folder: Path) -> list[dict]:
                     "seen": tr["state"]["examples_seen"], "train_s": tr["state"]["train_s"],
                     "epochs": tr["state"]["epoch"], "val": val,
                     "stopped": ("budget reached" if meta["metrics"].get("val_at_stop")
-                                else meta["metrics"].get("stopped") or "running"),
+                                else meta["metrics"].get("stopped")
+                                or ("epochs done" if tr["state"]["epoch"] >= tr["config"]["epochs"]
+                                    else "running")),
                     "history": tr["state"]["history"],
                     "datasets": [d["name"] for d in meta["datasets"]]})
     return out

@@ -13,8 +13,9 @@
 # 3 epochs without training-loss improvement (stopping below 1e-5 or after EPOCHS).
 # Defaults (the shipped models' settings, a stated deviation from the paper's batch 10,000 and
 # 30+ epochs): BATCH 1,000 and EPOCHS 1. Why: the learning curves (reports/learning_curve.md) show
-# training compute-limited on 2 cores (at equal optimizer steps, 1M examples >= 200k >= 50k, no
-# overfitting), and batch 1,000 runs ~1.4x the per-example rate of batch 10,000 here
+# training compute-limited on 2 cores (n = 4: at 5,000 steps 200k, 1M and all windows per dataset
+# reach the same validation tau_1; at 19,483 steps a 1M subset is 0.006 below all the data; hidden
+# 160 is worse at equal time), and batch 1,000 runs ~1.4x the per-example rate of batch 10,000 here
 # (reports/bench_train.json) with 10x the optimizer steps. Compute (measured, quiet 2-core
 # machine, batch 1,000): n = 4 has 9.18M training windows per dataset, 18.4M per epoch for
 # X_C,4 + X_R,4, at ~14.8k examples/s about 21 min per model and epoch; n = 2 ~6.7M (8 min).
