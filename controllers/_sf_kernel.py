@@ -29,21 +29,12 @@ Compilation is cached on disk (``cache=True``) where numba finds a writable cach
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from scn_mujoco._numba import jit as _jit
 
 _EPS = 1e-9
 #: Most agents the kernels handle (numpy's pairwise sum has one block up to 128 doubles).
 MAX_AGENTS = 64
-
-
-def _jit(func):  # noqa: ANN001, ANN202 - decorator
-    """``njit(cache=True)``, or ``njit`` where numba has no writable cache location.
-
-    No fastmath: LLVM must neither contract multiply-adds nor drop the zero terms."""
-    try:
-        return njit(cache=True, nogil=True)(func)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return njit(nogil=True)(func)
 
 
 # Packed layout (few arguments: numba's dispatch costs per argument).

@@ -21,7 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from scn_mujoco._numba import jit
 
 _A1, _A3, _A5 = 4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05
 _A7, _A9 = 5.12229709037114e-08, -8.60467152213735e-11
@@ -32,16 +33,9 @@ _CLAMP = 7.90531110763549805
 
 
 def _jit(**options):  # noqa: ANN003, ANN202 - decorator factory
-    """``njit(cache=True, ...)``, or without the cache where numba has no writable location."""
-
-    def wrap(func):  # noqa: ANN001, ANN202
-        try:
-            return njit(cache=True, nogil=True, fastmath=True, error_model="numpy",
-                        **options)(func)
-        except RuntimeError:  # "cannot cache function ...: no locator available"
-            return njit(nogil=True, fastmath=True, error_model="numpy", **options)(func)
-
-    return wrap
+    """The project's :func:`~scn_mujoco._numba.jit` with fastmath and numpy's error model (the
+    planner's float32 cells need neither IEEE order nor exceptions)."""
+    return jit(fastmath=True, error_model="numpy", **options)
 
 
 @_jit(inline="always")

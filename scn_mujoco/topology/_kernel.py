@@ -15,17 +15,9 @@ kernels are compiled in memory on first use instead.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from scn_mujoco._numba import jit as _jit
 from scn_mujoco.topology._crossings import COINCIDENCE_TOL, SIMULTANEITY_TOL
-
-
-def _jit(func):  # noqa: ANN001, ANN202 - decorator
-    """``njit(cache=True)``, or ``njit`` where numba has no writable cache location."""
-    try:
-        return njit(cache=True, nogil=True)(func)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return njit(nogil=True)(func)
 
 
 @_jit
