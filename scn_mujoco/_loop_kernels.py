@@ -14,15 +14,7 @@ bit-identical. Compilation is cached on disk where numba finds a writable cache 
 
 from __future__ import annotations
 
-from numba import njit
-
-
-def _jit(func):  # noqa: ANN001, ANN202 - decorator
-    """``njit(cache=True)``, or ``njit`` where numba has no writable cache location."""
-    try:
-        return njit(cache=True, nogil=True)(func)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return njit(nogil=True)(func)
+from scn_mujoco._numba import jit as _jit
 
 
 @_jit
