@@ -74,6 +74,15 @@ def _offsets(n, W):  # noqa: ANN001, ANN202
 
 
 @_jit
+def _step_vector(pmat, fbuf, zv, n, b):  # noqa: ANN001, ANN202
+    """step_b = v_b * step_time_b as numpy computes it (complex times promoted real): (re, im)."""
+    st = pmat[_STEP, b]
+    vr = fbuf[zv + 2 * n + b]
+    vi = fbuf[zv + 3 * n + b]
+    return vr * st - vi * 0.0, vr * 0.0 + vi * st
+
+
+@_jit
 def _complex_inputs(pos, vel, goals, pmat, geo, cbuf, fbuf):  # noqa: ANN001, ANN202
     """Stage 1: the complex numbers whose moduli numpy takes, into ``cbuf``; z and v as
     (re, im) rows into ``fbuf``'s zv. pos, vel, goals: (n, 2) float64. r[a, b] = z_a - z_b,
@@ -95,12 +104,7 @@ def _complex_inputs(pos, vel, goals, pmat, geo, cbuf, fbuf):  # noqa: ANN001, AN
         cbuf[a] = complex(gr - fbuf[zv + a], gi - fbuf[zv + n + a])
         cbuf[n + 2 * n * n + a] = complex(fbuf[zv + a], fbuf[zv + n + a])
     for b in range(n):
-        # step_b = v_b * step_time_b (complex times promoted real).
-        st = pmat[_STEP, b]
-        vr = fbuf[zv + 2 * n + b]
-        vi = fbuf[zv + 3 * n + b]
-        sr = vr * st - vi * 0.0
-        si = vr * 0.0 + vi * st
+        sr, si = _step_vector(pmat, fbuf, zv, n, b)
         for a in range(n):
             rr = fbuf[zv + a] - fbuf[zv + b]
             ri = fbuf[zv + n + a] - fbuf[zv + n + b]
@@ -116,11 +120,7 @@ def _exp_arguments(pmat, geo, fbuf):  # noqa: ANN001, ANN202
     W = int(geo[4])
     xb, _, bo, to, zv, _, _ = _offsets(n, W)
     for b in range(n):
-        st = pmat[_STEP, b]
-        vr = fbuf[zv + 2 * n + b]
-        vi = fbuf[zv + 3 * n + b]
-        sr = vr * st - vi * 0.0
-        si = vr * 0.0 + vi * st
+        sr, si = _step_vector(pmat, fbuf, zv, n, b)
         s2 = sr * sr + si * si
         for a in range(n):
             k = a * n + b
