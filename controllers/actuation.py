@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from scn_mujoco._loop_kernels import write_motor_brakes, write_motor_forces
+from scn_mujoco._numba import f64
 from scn_mujoco.robots import ACTUATOR_MOTOR, ACTUATOR_POSITION, ACTUATOR_VELOCITY
 from scn_mujoco.world import World
 
@@ -35,14 +36,6 @@ def _mass_matrix_diagonal(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
         diag[j] = res[j]
         unit[j] = 0.0
     return diag
-
-
-def _c64(a: np.ndarray) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
-    a = np.asarray(a)
-    if a.dtype == np.float64 and a.flags.c_contiguous:
-        return a
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class _Static(NamedTuple):
@@ -136,7 +129,7 @@ class ActuatorDriver:
             agents = np.asarray(agents)
             write_motor_forces(self._ctrl, self._act64, self._gear64,
                                agents if agents.dtype == np.int64 else agents.astype(np.int64),
-                               _c64(force).reshape(len(agents), 2))
+                               f64(force).reshape(len(agents), 2))
             return
         d = self.world.data
         kinds = self.kinds[agents]

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from scn_mujoco._numba import f64
 from scn_mujoco.arenas import HALLWAY_NORMALS, Arena, Atrium, Hallway
 from scn_mujoco.controllers.base import Observation, PlanarForce
 from scn_mujoco.errors import ConfigError
@@ -260,18 +261,11 @@ class SocialForce:
         vel, goals, masses, absent = obs.velocities, obs.goals, obs.masses, obs.absent
         if not (pos.dtype == vel.dtype == goals.dtype == masses.dtype == np.float64
                 and absent.dtype == np.bool_):
-            pos, vel, goals, masses = (_c64(a) for a in (pos, vel, goals, masses))
+            pos, vel, goals, masses = (f64(a) for a in (pos, vel, goals, masses))
             absent = np.ascontiguousarray(absent, dtype=np.bool_)
         if not isinstance(agents, np.ndarray) or agents.dtype != np.int64:
             agents = np.asarray(agents, dtype=np.int64)
         return kernel.step(pos, vel, goals, absent, agents, masses, float(obs.dt))
-
-
-def _c64(a: np.ndarray) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array (itself when it already is one)."""
-    if a.dtype == np.float64 and a.flags.c_contiguous:
-        return a
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def scene_kernel(arena: Arena, arrays: dict[str, np.ndarray]) -> SceneSocialForce | None:

@@ -203,13 +203,9 @@ class Recorder:
         agents' mask, shape (n,)."""
         self.positions[step] = positions
         self.velocities[step] = velocities
-        for (a, b), depth in contacts.items():
-            self.contacts.append((step, a, b, depth))
         now = arrived_within(self.positions[step], self.goals, self.goal_radius)
         newly = now & ~self.arrived
-        self.arrival[newly] = step
-        self.arrived = self.arrived | now
-        self.steps = step
+        self.commit(step, newly, contacts)
         return newly
 
     def commit(self, step: int, newly: np.ndarray | None,

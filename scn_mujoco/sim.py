@@ -194,6 +194,11 @@ class Simulator:
         self._neg_mass = -self.world.masses[self._stopped, None]
         self._all_arrived = bool(arrived.all())
 
+    def _left_scene(self) -> np.ndarray:
+        """The agents the others no longer react to, (n,) bool: the arrived ones under
+        ``leave``, none under ``stay``."""
+        return self.recorder.arrived if self.arrival_rule == "leave" else self._stay_left
+
     @property
     def started(self) -> bool:
         """Whether :meth:`reset` has been called (the loop has state)."""
@@ -232,7 +237,7 @@ class Simulator:
                 arrived=arrived,
                 masses=w.masses,
                 radii=w.footprint_radii,
-                left_scene=arrived if self.arrival_rule == "leave" else self._stay_left,
+                left_scene=self._left_scene(),
             )
         return self._obs
 
@@ -264,7 +269,7 @@ class Simulator:
                     continue
                 if fast is not None:  # the scene's arrays, no Observation (same forces)
                     if absent is None:
-                        absent = rec.arrived if self.arrival_rule == "leave" else self._stay_left
+                        absent = self._left_scene()
                     force = fast(rec.positions[k], rec.velocities[k], w.goals, absent, active,
                                  w.masses, dt)
                     if force is not None:
