@@ -16,6 +16,19 @@ at its end (MuJoCo's warning counters accumulate, so none is missed); NaN states
 control step. Arrivals, contacts and warnings use the same functions as the episode loop
 (:mod:`scn_mujoco.recorder`); the batch loop has the ``leave`` arrival rule only. Both loops
 apply the same forces, so a scenario gives the same trajectory in both (tested).
+
+Exploration (``explore = p > 0``, datasets with counterfactual actions, issue 11): at every
+control step each agent that is neither arrived nor already exploring starts, with probability
+p, an *exploration*: for the next T_f control steps it is commanded one of the SCN planner's
+candidate actions instead of its social force, a heading drawn uniformly from the planner's
+:data:`~scn_mujoco.constants.N_ACTIONS` headings around the direction from its position to its
+goal, at the planner's speed (capped at the agent's v_max). The other agents react by social
+force as usual. So on the windows whose action starts with an exploration, the planning agent's
+action is drawn independently of the context, which social-force data alone never gives. The
+draws of an episode come from its own generator, seeded by (:data:`EXPLORE_STREAM`, scenario
+seed), one uniform and one heading index per (control step, agent), so an episode's exploration
+does not depend on the lane it runs in. ``explore = 0`` draws nothing: the loop is the plain
+social-force loop, bit for bit.
 """
 
 from __future__ import annotations
@@ -26,7 +39,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from scn_mujoco.constants import TIME_LIMIT
+from scn_mujoco.constants import ACTION_SPEED, T_F, TIME_LIMIT
 from scn_mujoco.controllers.social_force import capped_velocity, social_accelerations, stack_params
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.recorder import PhysicsMonitor, arrived_within, has_robot_contact
@@ -38,6 +51,8 @@ from scn_mujoco.world import World
 LANES = 64
 #: Compiled worlds kept per process by :func:`run_social_force_batch`.
 _MAX_RUNNERS = 4
+#: First entropy word of an episode's exploration generator (the scenario seed is the second).
+EXPLORE_STREAM = 0x5C4E
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +66,9 @@ class EpisodeResult:
     controls: np.ndarray | None = None
     #: with ``record_controls``: (K,) collision switches of each step (bit a: agent a out)
     switch_keys: np.ndarray | None = None
+    #: with ``explore > 0``: (K, n) bool, True where agent a started an exploration at control
+    #: step k (its positions k + 1 .. k + T_f come from it); else None
+    explore_starts: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -105,18 +123,21 @@ class BatchRunner:
         return self._datas[j]
 
     def run(self, scenarios: Sequence[Scenario], max_steps: int | None = None, *,
-            record_controls: bool = False) -> list[EpisodeResult]:
+            record_controls: bool = False, explore: float = 0.0) -> list[EpisodeResult]:
         """Run every scenario (of this runner's arena and n); one result per scenario.
 
         ``record_controls`` also returns each episode's controls and collision switches per
-        step (what :meth:`replay` needs to redo its physics).
+        step (what :meth:`replay` needs to redo its physics). ``explore``: the probability per
+        control step and agent of starting an exploration (module doc); 0 is plain social force.
         """
         if any(s.n_agents != self.n or s.arena != self.arena for s in scenarios):
             raise ConfigError("a batch needs scenarios of one arena and one agent count")
+        check_explore(explore)
         T = int(max_steps if max_steps is not None else round(TIME_LIMIT / self.world.dt))
         out: list[EpisodeResult] = []
         for s0 in range(0, len(scenarios), self.lanes):
-            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T, record_controls))
+            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T, record_controls,
+                                      explore))
         return out
 
     def replay(self, scenario: Scenario, result: EpisodeResult) -> np.ndarray:
@@ -157,8 +178,8 @@ class BatchRunner:
         m.geom_contype[:] = switches[0]
         m.geom_conaffinity[:] = switches[1]
 
-    def _run_lane(self, scenarios: Sequence[Scenario], T: int, record: bool
-                  ) -> list[EpisodeResult]:
+    def _run_lane(self, scenarios: Sequence[Scenario], T: int, record: bool,
+                  explore: float = 0.0) -> list[EpisodeResult]:
         w = self.world
         m = w.model
         dt = w.dt
@@ -198,6 +219,7 @@ class BatchRunner:
         ctrl_log = np.zeros((T, B, m.nu)) if record else None
         key_log = np.zeros((T, B), dtype=np.int64) if record else None
         vel_flat = vel.reshape(B, n * 2)
+        explorer = _Exploration(scenarios, T, n, v_max, explore) if explore > 0 else None
         loaded = 0  # the collision switches loaded in the model (bits: agents out)
         for k in range(T):
             live = np.flatnonzero(running)
@@ -209,6 +231,8 @@ class BatchRunner:
                                         for key, a in params.items()},
                                        w.arena, ignore=arrived[live])
             v_next = capped_velocity(vel[live], acc, dt, v_max[live])
+            if explorer is not None:
+                explorer.override(k, live, pos, goals[live], arrived[live], v_next)
             v_next[arrived[live]] = 0.0  # arrived agents brake to rest and stay put
             if velocity_actuated:
                 ctrl = v_next.reshape(len(live), -1)
@@ -254,9 +278,60 @@ class BatchRunner:
                 robot_contact_steps=int(contact_steps[b]),
                 controls=ctrl_log[: end_step[b], b].copy() if record else None,
                 switch_keys=key_log[: end_step[b], b].copy() if record else None,
+                explore_starts=(explorer.starts[: end_step[b], b].copy()
+                                if explorer is not None else None),
             )
             for b in range(B)
         ]
+
+
+def check_explore(explore: float) -> None:
+    """ConfigError unless 0 <= explore <= 1 (a probability per control step and agent)."""
+    if not isinstance(explore, (int, float)) or not 0.0 <= float(explore) <= 1.0:
+        raise ConfigError(f"the exploration probability must lie in [0, 1], got {explore!r}")
+
+
+class _Exploration:
+    """A lane's exploration state (module doc): per-episode draws, who explores, with what."""
+
+    def __init__(self, scenarios: Sequence[Scenario], T: int, n: int, v_max: np.ndarray,
+                 p: float) -> None:
+        from scn_mujoco.controllers.scn import action_offsets
+
+        self.headings, _ = action_offsets()
+        B = len(scenarios)
+        self.uniform = np.empty((B, T, n))
+        self.choice = np.empty((B, T, n), dtype=np.int64)
+        for b, s in enumerate(scenarios):
+            rng = np.random.default_rng([EXPLORE_STREAM, int(s.seed)])
+            self.uniform[b] = rng.random((T, n))
+            self.choice[b] = rng.integers(len(self.headings), size=(T, n))
+        self.p = float(p)
+        self.speed = np.minimum(ACTION_SPEED, v_max)  # (B, n)
+        self.left = np.zeros((B, n), dtype=np.int64)  # control steps of exploration left
+        self.velocity = np.zeros((B, n, 2))
+        self.starts = np.zeros((T, B, n), dtype=bool)
+
+    def override(self, k: int, live: np.ndarray, pos: np.ndarray, goals: np.ndarray,
+                 arrived: np.ndarray, v_next: np.ndarray) -> None:
+        """Replace ``v_next`` (live episodes, in place) by the explorations of step ``k``."""
+        left = self.left[live]
+        left[arrived] = 0
+        start = (left == 0) & ~arrived & (self.uniform[live, k] < self.p)
+        bl, al = np.nonzero(start)
+        if bl.size:
+            to_goal = goals[bl, al] - pos[bl, al]
+            theta = (np.arctan2(to_goal[:, 1], to_goal[:, 0])
+                     + self.headings[self.choice[live[bl], k, al]])
+            speed = self.speed[live[bl], al]
+            heading = np.stack([np.cos(theta), np.sin(theta)], -1)
+            self.velocity[live[bl], al] = heading * speed[:, None]
+            left[bl, al] = T_F
+            self.starts[k, live[bl], al] = True
+        active = left > 0
+        v_next[active] = self.velocity[live][active]
+        left[active] -= 1
+        self.left[live] = left
 
 
 _RUNNERS: dict[tuple, BatchRunner] = {}
@@ -274,18 +349,20 @@ def batch_runner(scenario: Scenario, robot: RobotSpec) -> BatchRunner:
 
 
 def run_social_force_batch(
-    scenarios: Sequence[Scenario], robot: RobotSpec, *, max_steps: int | None = None
+    scenarios: Sequence[Scenario], robot: RobotSpec, *, max_steps: int | None = None,
+    explore: float = 0.0,
 ) -> list[EpisodeResult]:
     """Run every scenario with all agents on social force; returns one result per scenario.
 
     Uses this process's :class:`BatchRunner` for the arena, n and robot (compiled once).
+    ``explore``: probability per control step and agent of an exploration (module doc).
     """
     if not scenarios:
         return []
     first = scenarios[0]
     if any(s.n_agents != first.n_agents or s.arena != first.arena for s in scenarios):
         raise ConfigError("a batch needs scenarios of one arena and one agent count")
-    return batch_runner(first, robot).run(scenarios, max_steps)
+    return batch_runner(first, robot).run(scenarios, max_steps, explore=explore)
 
 
 def stack_batch_params(scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:

@@ -1,11 +1,16 @@
-"""BatchRunner: reused MjData, shared model with per-episode collision switches, lanes."""
+"""BatchRunner: reused MjData, shared model with per-episode collision switches, lanes,
+exploration."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from scn_mujoco.arenas import make_arena
 from scn_mujoco.batch import BatchRunner, batch_runner, run_social_force_batch
+from scn_mujoco.constants import ACTION_SPEED, DT, T_F
+from scn_mujoco.controllers.scn import action_offsets
+from scn_mujoco.errors import ConfigError
 from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import scenario_from_seed
 
@@ -54,3 +59,49 @@ def test_replay_of_recorded_controls_reproduces_the_episode() -> None:
         assert p.controls is None and r.controls.shape == (r.n_steps, runner.world.model.nu)
         assert r.switch_keys[0] == 0 and r.switch_keys[-1] > 0  # someone arrived before the end
         np.testing.assert_array_equal(runner.replay(sc, r), r.positions[-1])
+
+
+def test_exploration_commands_the_planner_candidates_and_does_not_depend_on_lanes() -> None:
+    arena = make_arena("atrium")
+    disc = load_robot("disc")
+    scs = [scenario_from_seed(arena, 4, s) for s in range(6)]
+    plain = BatchRunner(scs[0], disc).run(scs, max_steps=60)
+    zero = BatchRunner(scs[0], disc).run(scs, max_steps=60, explore=0.0)
+    wide = BatchRunner(scs[0], disc, lanes=64).run(scs, max_steps=60, explore=0.2)
+    narrow = BatchRunner(scs[0], disc, lanes=2).run(scs, max_steps=60, explore=0.2)
+    headings, _ = action_offsets()
+    errors = []
+    for p, z, w, nr, s in zip(plain, zero, wide, narrow, scs, strict=True):
+        assert p.explore_starts is None and z.explore_starts is None
+        np.testing.assert_array_equal(p.positions, z.positions)  # explore 0: plain social force
+        np.testing.assert_array_equal(w.positions, nr.positions)
+        np.testing.assert_array_equal(w.explore_starts, nr.explore_starts)
+        assert w.explore_starts.shape == (w.n_steps, 4)
+        for k, a in zip(*np.nonzero(w.explore_starts), strict=True):
+            assert not w.explore_starts[k + 1 : k + T_F, a].any()  # one exploration at a time
+            assert not 0 <= w.arrival_steps[a] <= k  # arrived agents never explore
+            if k + T_F > w.n_steps or k < w.arrival_steps[a] <= k + T_F:
+                continue
+            # After the first step (the velocity step-change), the commanded velocity holds.
+            d = w.positions[k + T_F, a] - w.positions[k + 1, a]
+            to_goal = s.goals[a] - w.positions[k, a]
+            rel = np.arctan2(d[1], d[0]) - np.arctan2(to_goal[1], to_goal[0])
+            rel = (rel + np.pi) % (2 * np.pi) - np.pi
+            speed = min(ACTION_SPEED, s.sf_params[a].v_max)
+            errors.append((np.min(np.abs(rel - headings)),
+                           abs(np.linalg.norm(d) / ((T_F - 1) * DT) - speed)))
+    assert len(errors) > 50
+    errors = np.array(errors)
+    # Contacts may push an exploring disc; nearly all hold their command within 0.01 rad and
+    # 0.01 m/s.
+    assert np.mean((errors[:, 0] < 1e-2) & (errors[:, 1] < 1e-2)) > 0.9
+    assert any(not np.array_equal(p.positions, w.positions)
+               for p, w in zip(plain, wide, strict=True))
+
+
+def test_exploration_probability_is_checked() -> None:
+    arena = make_arena("atrium")
+    sc = scenario_from_seed(arena, 2, 0)
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="exploration probability"):
+            run_social_force_batch([sc], load_robot("disc"), max_steps=2, explore=bad)

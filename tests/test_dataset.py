@@ -273,6 +273,12 @@ def test_cli_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture):
     assert "junk.h5" in err and len(err.strip().splitlines()) == 1
     assert main(["dataset", "generate", "--arena", "atrium", "--agents", "1", "--experiments",
                  "2", "--out", str(tmp_path / "x.h5")]) == 2
+    capsys.readouterr()
+    assert main(["dataset", "generate", "--arena", "atrium", "--agents", "2", "--experiments",
+                 "2", "--explore", "1.5", "--out", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "--explore" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.h5").exists()
 
 
 _CRASH = """
@@ -309,3 +315,37 @@ def test_hard_crash_mid_write_resumes_to_the_same_dataset(atrium: Path, tmp_path
     r = _run(out, ATRIUM, resume=True, on_chunk=lambda c: seen.append(c.start))
     assert r.complete and seen == [2, 4]
     _assert_same(atrium, out)
+
+
+def test_explore_dataset_records_which_windows_have_counterfactual_actions(
+        atrium: Path, tmp_path: Path):
+    from scn_mujoco.batch import run_social_force_batch
+    from scn_mujoco.robots import load_robot
+    from scn_mujoco.scenarios import scenario_from_seed
+
+    spec = DatasetSpec("atrium", 3, 4, 11, explore=0.2)
+    out = _make(tmp_path / "e.h5", spec)
+    with open_dataset(out) as ds:
+        assert ds.explore == 0.2
+        ex = ds.examples("all")
+        flags = ds.explored(ex)
+        scs = [scenario_from_seed(ds.arena, 3, int(s)) for s in ds.experiment_seeds]
+        res = run_social_force_batch(scs, load_robot("disc"), max_steps=T_MAX - 1, explore=0.2)
+        for e, r in enumerate(res):  # the same episodes as a direct batch run
+            np.testing.assert_array_equal(ds.positions[: r.n_steps + 1, :, :, e],
+                                          r.positions.transpose(0, 2, 1))
+        want = [bool(res[e].explore_starts[t, i]) for e, i, t in
+                zip(ex.experiment, ex.agent, ex.time, strict=True)]
+        np.testing.assert_array_equal(flags, want)
+        assert 0 < flags.sum() < len(flags)
+    with open_dataset(atrium) as ds:  # all social force: no explored window, no extra array
+        assert ds.explore == 0.0 and not ds.explored(ds.examples("all")).any()
+        assert "explore_start" not in ds._file
+    part = tmp_path / "p.h5"
+    _make(part, spec, max_chunks=1)
+    with pytest.raises(DatasetError, match="other settings"):
+        _make(part, DatasetSpec("atrium", 3, 4, 11, explore=0.1), resume=True)
+    assert _run(part, spec, resume=True).complete
+    _assert_same(part, out)
+    with h5py.File(part, "r") as f, h5py.File(out, "r") as g:
+        np.testing.assert_array_equal(f["explore_start"][()], g["explore_start"][()])

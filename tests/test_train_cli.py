@@ -111,3 +111,34 @@ def test_accuracy_report_names_its_protocol_and_the_action_information(
     assert np.isfinite(r["info_gain_nats"]) and r["entropy_spread_nats"] >= 0
     assert r["entropy_spread_windows"] == 3
     assert "windows stride 4, padded" in capsys.readouterr().out
+
+
+def test_evaluate_reports_the_information_gain_on_explored_windows(
+        tiny: Path, tmp_path: Path):
+    import json
+
+    from scn_mujoco.training.checkpoint import load_checkpoint
+    from scn_mujoco.training.information import info_gain_nats
+
+    explore = tmp_path / "e2.h5"
+    generate_dataset(explore, DatasetSpec("atrium", 2, 12, 32, explore=0.3), workers=1,
+                     chunk_size=6, progress=False)
+    act, ctx = tmp_path / "a.safetensors", tmp_path / "c.safetensors"
+    assert _train(tiny, act, "--epochs", "1") == 0
+    assert _train(tiny, ctx, "--epochs", "1", "--no-action") == 0
+    out, plain = tmp_path / "r.json", tmp_path / "p.json"
+    for data, js in ((explore, out), (tiny, plain)):
+        assert main(["model", "evaluate", "--agents", "2", "--dataset", str(data),
+                     "--checkpoint", str(act), "--context-checkpoint", str(ctx), "--split",
+                     "all", "--spread-windows", "0", "--json", str(js)]) == 0
+    r = json.loads(out.read_text())["datasets"]["X_C,2"]
+    with open_dataset(explore) as ds:
+        ex = ds.examples("all")
+        m = ds.explored(ex)
+    a, _ = load_checkpoint(act)
+    c, _ = load_checkpoint(ctx)
+    assert r["explored_windows"] == int(m.sum()) > 0
+    want = info_gain_nats(a, c, ex.inputs[m], ex.inputs[m][:, :4], ex.tokens[m])
+    assert r["info_gain_explored_nats"] == pytest.approx(want, abs=1e-9)
+    assert r["info_gain_explored_nats"] != pytest.approx(r["info_gain_nats"], abs=1e-6)
+    assert "info_gain_explored_nats" not in json.loads(plain.read_text())["datasets"]["X_C,2"]

@@ -17,6 +17,12 @@ samples, c = the file's ``chunk_size``; every dataset is chunked along experimen
     label_tokens         (N_exp, n, T, K) int8         first K braid tokens of window (e, i, T)
     label_status         (N_exp, n, T) int8            0 no window, 1 labelled, 2 dropped
     done                 (N_exp,) bool                 experiment written (set after its chunk)
+    explore_start        (N_exp, n, T) bool            only in files made with explore > 0
+                                                       (attribute ``explore``): agent i began
+                                                       one of the planner's candidate actions
+                                                       at control step T, so window (e, i, T)'s
+                                                       action is drawn independently of its
+                                                       context (scn_mujoco.batch)
 
 Positions are stored in float64, exactly as simulated, and the labels were computed from those
 same values, so they can be recomputed exactly from the file. The train/test split is by
@@ -60,9 +66,11 @@ def dataset_name(arena: str, n: int) -> str:
     return f"X_{ARENA_LETTERS.get(arena, arena)},{n}"
 
 
-def layout(n: int, n_exp: int, n_params: int, K: int) -> dict[str, tuple[tuple[int, ...], str]]:
-    """Expected shape and dtype of every dataset of a file (see the module doc)."""
-    return {
+def layout(n: int, n_exp: int, n_params: int, K: int, explore: bool = False
+           ) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Expected shape and dtype of every dataset of a file (see the module doc); ``explore``:
+    a file made with exploration (it adds ``explore_start``)."""
+    out = {
         "positions": ((T_MAX, 2, n, n_exp), "float64"),
         "starts": ((n_exp, n, 2), "float64"),
         "goals": ((n_exp, n, 2), "float64"),
@@ -76,6 +84,9 @@ def layout(n: int, n_exp: int, n_params: int, K: int) -> dict[str, tuple[tuple[i
         "label_status": ((n_exp, n, T_MAX), "int8"),
         "done": ((n_exp,), "bool"),
     }
+    if explore:
+        out["explore_start"] = ((n_exp, n, T_MAX), "bool")
+    return out
 
 
 def split_labels(seed: int, n_exp: int, test_fraction: float = TEST_FRACTION) -> np.ndarray:
@@ -158,6 +169,20 @@ class Dataset:
         self.sf_params = file["sf_params"][()]
         self.sf_param_names: list[str] = json.loads(_attr(file["sf_params"].attrs["fields"]))
         self._split = file["split"][()]
+        #: probability per control step of an exploration (0: all social force)
+        self.explore = float(a.get("explore", 0.0))
+
+    def explored(self, ex: Examples) -> np.ndarray:
+        """(N,) bool: True where window (experiment, agent, T) of ``ex`` has an action that is
+        an exploration from its first step (drawn independently of the context); all False in
+        a file made without exploration."""
+        out = np.zeros(len(ex), dtype=bool)
+        if self.explore > 0 and len(ex):
+            for e0, e1, _ in _blocks(np.unique(ex.experiment), READ_BLOCK):
+                block = self._file["explore_start"][e0:e1]
+                m = (ex.experiment >= e0) & (ex.experiment < e1)
+                out[m] = block[ex.experiment[m] - e0, ex.agent[m], ex.time[m]]
+        return out
 
     # --- splits ------------------------------------------------------------------------------
     def split(self, name: str = "train") -> np.ndarray:
@@ -391,7 +416,8 @@ def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
     if "sf_params" not in f or f["sf_params"].ndim != 3 or "fields" not in f["sf_params"].attrs:
         raise DatasetError(f"{path}: dataset 'sf_params' is missing or malformed")
     n_params = f["sf_params"].shape[2]
-    for key, (shape, dtype) in layout(n, n_exp, n_params, K).items():
+    explore = float(_attr(f.attrs.get("explore", 0.0))) > 0
+    for key, (shape, dtype) in layout(n, n_exp, n_params, K, explore).items():
         if key not in f or not isinstance(f[key], h5py.Dataset):
             raise DatasetError(f"{path}: dataset '{key}' is missing")
         d = f[key]

@@ -15,7 +15,7 @@ import numpy as np
 
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
 from scn_mujoco.topology import token_names
-from scn_mujoco.validation import positive_int, seed
+from scn_mujoco.validation import positive_int, probability, seed
 
 from .dataset import Dataset, open_dataset
 from .generate import CHUNK_SIZE, DatasetSpec, generate_dataset
@@ -43,6 +43,11 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
                    help="worker processes (default: cores)")
     g.add_argument("--resume", action="store_true", help="finish PATH.partial of an earlier run")
     g.add_argument("--robot", default="disc", help="robot name or MJCF path (default disc)")
+    g.add_argument("--explore", type=probability, default=0.0, metavar="P",
+                   help="probability per control step and agent of executing one of the SCN "
+                        "planner's candidate actions (a heading drawn uniformly, for T_f steps) "
+                        "instead of social force: counterfactual actions, independent of the "
+                        "context (default 0: all social force, the paper's data)")
     g.add_argument("--chunk-size", type=positive_int, default=CHUNK_SIZE,
                    help=f"experiments per chunk, the unit of resuming (default {CHUNK_SIZE})")
     g.add_argument("--max-chunks", type=positive_int, default=None,
@@ -65,7 +70,8 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
 
 
 def _generate(args: argparse.Namespace) -> int:
-    spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed, args.robot)
+    spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed, args.robot,
+                       args.explore)
     r = generate_dataset(args.out, spec, workers=args.workers, resume=args.resume,
                          chunk_size=args.chunk_size, progress=not args.no_progress,
                          max_chunks=args.max_chunks, backend=spec_from_args(args))

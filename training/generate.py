@@ -41,7 +41,7 @@ from tqdm import tqdm
 
 from scn_mujoco.arenas import ARENAS, Arena, make_arena
 from scn_mujoco.backend import BackendSpec, make_backend
-from scn_mujoco.batch import run_social_force_batch
+from scn_mujoco.batch import check_explore, run_social_force_batch
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, T_F, T_H, T_P, TIME_LIMIT, K
 from scn_mujoco.controllers.social_force import SocialForceParams
 from scn_mujoco.errors import ConfigError, DatasetError
@@ -79,19 +79,25 @@ WINDOW_RULE = (
 IDENTITY_ATTRS = (
     "format_version", "arena", "arena_sizes", "n_agents", "n_experiments", "seed", "robot",
     "dt", "physics_timestep", "time_limit", "goal_radius", "t_max", "T_p", "T_f", "T_h", "K",
-    "variation", "base_sf_params", "test_fraction",
+    "variation", "base_sf_params", "test_fraction", "explore",
 )
+#: Values of identity attributes that files made before the attribute existed hold implicitly.
+IDENTITY_DEFAULTS = {"explore": 0.0}
 
 
 @dataclasses.dataclass(frozen=True)
 class DatasetSpec:
-    """What determines a dataset: arena name, agent count n, N_exp, seed, robot name or path."""
+    """What determines a dataset: arena name, agent count n, N_exp, seed, robot name or path,
+    and ``explore``, the probability per control step and agent that an agent executes one of
+    the planner's candidate actions instead of its social force (:mod:`scn_mujoco.batch`;
+    0, the default, is the paper's all-social-force data)."""
 
     arena: str
     n_agents: int
     n_experiments: int
     seed: int
     robot: str = "disc"
+    explore: float = 0.0
 
     def validate(self) -> None:
         """Raise ConfigError on an unknown arena, n < 2, N_exp < 1 or a seed outside [0, 2**63)."""
@@ -103,6 +109,7 @@ class DatasetSpec:
             raise ConfigError(f"the number of experiments must be positive, got "
                               f"{self.n_experiments}")
         check_seed(self.seed, "the dataset seed")
+        check_explore(self.explore)
 
     @property
     def name(self) -> str:
@@ -123,6 +130,8 @@ class SimulatedChunk:
     arrival_steps: np.ndarray  #: (C, n) int32
     lengths: np.ndarray  #: (C,) int32
     robot_contact_steps: np.ndarray  #: (C,) int32
+    #: (C, n, T_MAX) bool, exploration started at control step k (explore > 0), else None
+    explore_start: np.ndarray | None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,10 +173,11 @@ MAX_WORKERS = 256
 _CHUNK_MEMORY_FACTOR = 4
 
 
-def file_bytes(n_agents: int, n_experiments: int) -> int:
+def file_bytes(n_agents: int, n_experiments: int, explore: bool = False) -> int:
     """Bytes of the preallocated datasets of a file of ``n_experiments`` of ``n_agents``."""
     return sum(int(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize
-               for shape, dtype in layout(n_agents, n_experiments, len(SF_FIELDS), K).values())
+               for shape, dtype in layout(n_agents, n_experiments, len(SF_FIELDS), K,
+                                          explore).values())
 
 
 def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: int,
@@ -189,11 +199,12 @@ def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: in
     check_fits(_robot(spec.robot), arena, MIN_SEPARATION)
     c = min(chunk_size, spec.n_experiments)
     in_flight = min(workers, -(-spec.n_experiments // c)) + 1  # + the main process's copy
-    check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c) * in_flight,
+    check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
+                 * in_flight,
                  f"{in_flight - 1} chunk(s) of {c} experiments in flight (--workers,"
                  " --chunk-size)")
     if not path.exists() and not partial_path(path).exists():
-        check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments),
+        check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments, spec.explore > 0),
                         f"the dataset of {spec.n_experiments} experiments of {spec.n_agents}"
                         " agents (preallocated)")
 
@@ -218,15 +229,19 @@ def run_chunk(spec: DatasetSpec, start: int, stop: int) -> SimulatedChunk:
     n = spec.n_agents
     seeds = np.array([experiment_seed(spec.seed, e) for e in range(start, stop)], dtype=np.int64)
     scenarios = [scenario_from_seed(arena, n, int(s)) for s in seeds]
-    results = run_social_force_batch(scenarios, _robot(spec.robot), max_steps=T_MAX - 1)
+    results = run_social_force_batch(scenarios, _robot(spec.robot), max_steps=T_MAX - 1,
+                                     explore=spec.explore)
     c = stop - start
     pos = np.empty((T_MAX, 2, n, c))  # the file's layout
     lengths = np.empty(c, dtype=np.int32)
+    explore_start = np.zeros((c, n, T_MAX), dtype=bool) if spec.explore > 0 else None
     for j, r in enumerate(results):
         steps = r.n_steps
         lengths[j] = steps
         pos[: steps + 1, :, :, j] = r.positions.transpose(0, 2, 1)
         pos[steps + 1 :, :, :, j] = r.positions[-1].T  # hold every agent's last position
+        if explore_start is not None:
+            explore_start[j, :, :steps] = r.explore_starts.T
     params = np.array([[[getattr(p, k) for k in SF_FIELDS] for p in s.sf_params]
                        for s in scenarios], dtype=np.float64)
     return SimulatedChunk(
@@ -240,6 +255,7 @@ def run_chunk(spec: DatasetSpec, start: int, stop: int) -> SimulatedChunk:
         arrival_steps=np.stack([r.arrival_steps for r in results]).astype(np.int32),
         lengths=lengths,
         robot_contact_steps=np.array([r.robot_contact_steps for r in results], dtype=np.int32),
+        explore_start=explore_start,
     )
 
 
@@ -284,6 +300,7 @@ def _identity_attrs(spec: DatasetSpec, arena: Arena) -> dict[str, Any]:
         "variation": json.dumps(dataclasses.asdict(Variation()), sort_keys=True),
         "base_sf_params": json.dumps(dataclasses.asdict(SocialForceParams()), sort_keys=True),
         "test_fraction": TEST_FRACTION,
+        "explore": float(spec.explore),
     }
 
 
@@ -324,7 +341,7 @@ def _fill_partial(tmp: Path, spec: DatasetSpec, arena: Arena, c: int, robot: Rob
             "label_status_codes": "0 no window, 1 labelled, 2 dropped (no well-defined braid)",
             "split_codes": "0 train, 1 test",
         })
-        for key, (shape, dtype) in layout(n, n_exp, len(SF_FIELDS), K).items():
+        for key, (shape, dtype) in layout(n, n_exp, len(SF_FIELDS), K, spec.explore > 0).items():
             axis = len(shape) - 1 if key == "positions" else 0  # the experiment axis
             chunks = tuple(c if a == axis else s for a, s in enumerate(shape))
             dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
@@ -338,7 +355,7 @@ def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -
     want = _identity_attrs(spec, arena)
     diff = []
     for key in IDENTITY_ATTRS:
-        have = f.attrs.get(key)
+        have = f.attrs.get(key, IDENTITY_DEFAULTS.get(key))
         have = have.decode() if isinstance(have, bytes) else have
         if have is None or (have.item() if isinstance(have, np.generic) else have) != want[key]:
             diff.append(f"{key} {have!r} (asked: {want[key]!r})")
@@ -362,6 +379,8 @@ def _write_chunk(f: h5py.File, r: ChunkResult) -> None:
     for key in ("starts", "goals", "experiment_seed", "sf_params", "arrival_steps", "lengths",
                 "robot_contact_steps", "label_tokens", "label_status"):
         f[key][s] = getattr(r, key)
+    if r.explore_start is not None:
+        f["explore_start"][s] = r.explore_start
     f.flush()
     f["done"][s] = True
     f.flush()

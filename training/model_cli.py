@@ -286,6 +286,12 @@ def handle_evaluate(args: argparse.Namespace) -> int:
             if context_model is not None:
                 r["info_gain_nats"] = info_gain_nats(model, context_model, ex.inputs, ctx,
                                                      ex.tokens)
+                explored = ds.explored(ex)
+                if explored.any():  # a dataset made with --explore: its counterfactual windows
+                    r["explored_windows"] = int(explored.sum())
+                    r["info_gain_explored_nats"] = info_gain_nats(
+                        model, context_model, ex.inputs[explored], ctx[explored],
+                        ex.tokens[explored])
             if args.spread_windows:
                 pick = np.random.default_rng(0).permutation(len(ex))[: args.spread_windows]
                 pick.sort()
@@ -303,7 +309,8 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     print(text)
     for name, r in reports.items():
         extra = [f"{k} {r[k]:.3f}" for k in ("mean_log_prob_nats", "info_gain_nats",
-                                               "entropy_spread_nats") if r.get(k) is not None]
+                                               "info_gain_explored_nats", "entropy_spread_nats")
+                 if r.get(k) is not None]
         if extra:
             print(f"{name}: " + ", ".join(extra))
     if args.json:
