@@ -29,6 +29,12 @@ draws of an episode come from its own generator, seeded by (:data:`EXPLORE_STREA
 seed), one uniform and one heading index per (control step, agent), so an episode's exploration
 does not depend on the lane it runs in. ``explore = 0`` draws nothing: the loop is the plain
 social-force loop, bit for bit.
+
+Forced actions (``forced``, the counterfactual branches of
+``scripts/counterfactual_braids.py``): instead of random draws, one scheduled exploration per
+episode, ``(k, a, j)``: agent a executes candidate action j from control step k (if it has not
+arrived by then). Social force is deterministic, so branches of one scenario that differ only in
+j are identical up to step k and differ only by the action afterwards.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from scn_mujoco.constants import ACTION_SPEED, T_F, TIME_LIMIT
+from scn_mujoco.constants import ACTION_SPEED, N_ACTIONS, T_F, TIME_LIMIT
 from scn_mujoco.controllers.social_force import capped_velocity, social_accelerations, stack_params
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.recorder import PhysicsMonitor, arrived_within, has_robot_contact
@@ -123,21 +129,26 @@ class BatchRunner:
         return self._datas[j]
 
     def run(self, scenarios: Sequence[Scenario], max_steps: int | None = None, *,
-            record_controls: bool = False, explore: float = 0.0) -> list[EpisodeResult]:
+            record_controls: bool = False, explore: float = 0.0,
+            forced: Sequence[tuple[int, int, int]] | None = None) -> list[EpisodeResult]:
         """Run every scenario (of this runner's arena and n); one result per scenario.
 
         ``record_controls`` also returns each episode's controls and collision switches per
         step (what :meth:`replay` needs to redo its physics). ``explore``: the probability per
         control step and agent of starting an exploration (module doc); 0 is plain social force.
+        ``forced``: one ``(step k, agent a, candidate j)`` per scenario instead (module doc).
         """
         if any(s.n_agents != self.n or s.arena != self.arena for s in scenarios):
             raise ConfigError("a batch needs scenarios of one arena and one agent count")
         check_explore(explore)
         T = int(max_steps if max_steps is not None else round(TIME_LIMIT / self.world.dt))
+        if forced is not None:
+            _check_forced(forced, len(scenarios), T, self.n, explore)
         out: list[EpisodeResult] = []
         for s0 in range(0, len(scenarios), self.lanes):
-            out.extend(self._run_lane(scenarios[s0 : s0 + self.lanes], T, record_controls,
-                                      explore))
+            lane = slice(s0, s0 + self.lanes)
+            out.extend(self._run_lane(scenarios[lane], T, record_controls, explore,
+                                      None if forced is None else forced[lane]))
         return out
 
     def replay(self, scenario: Scenario, result: EpisodeResult) -> np.ndarray:
@@ -179,7 +190,8 @@ class BatchRunner:
         m.geom_conaffinity[:] = switches[1]
 
     def _run_lane(self, scenarios: Sequence[Scenario], T: int, record: bool,
-                  explore: float = 0.0) -> list[EpisodeResult]:
+                  explore: float = 0.0, forced: Sequence[tuple[int, int, int]] | None = None
+                  ) -> list[EpisodeResult]:
         w = self.world
         m = w.model
         dt = w.dt
@@ -219,7 +231,8 @@ class BatchRunner:
         ctrl_log = np.zeros((T, B, m.nu)) if record else None
         key_log = np.zeros((T, B), dtype=np.int64) if record else None
         vel_flat = vel.reshape(B, n * 2)
-        explorer = _Exploration(scenarios, T, n, v_max, explore) if explore > 0 else None
+        explorer = (_Exploration(scenarios, T, n, v_max, explore, forced)
+                    if explore > 0 or forced is not None else None)
         loaded = 0  # the collision switches loaded in the model (bits: agents out)
         for k in range(T):
             live = np.flatnonzero(running)
@@ -285,6 +298,18 @@ class BatchRunner:
         ]
 
 
+def _check_forced(forced: Sequence[tuple[int, int, int]], B: int, T: int, n: int,
+                  explore: float) -> None:
+    if explore > 0:
+        raise ConfigError("give either an exploration probability or forced actions, not both")
+    if len(forced) != B:
+        raise ConfigError(f"{len(forced)} forced actions for {B} scenarios")
+    for k, a, j in forced:
+        if not (0 <= k < T and 0 <= a < n and 0 <= j < N_ACTIONS):
+            raise ConfigError(f"forced action (step {k}, agent {a}, candidate {j}) outside "
+                              f"steps [0, {T}), agents [0, {n}), candidates [0, {N_ACTIONS})")
+
+
 def check_explore(explore: float) -> None:
     """ConfigError unless 0 <= explore <= 1 (a probability per control step and agent)."""
     if not isinstance(explore, (int, float)) or not 0.0 <= float(explore) <= 1.0:
@@ -295,18 +320,25 @@ class _Exploration:
     """A lane's exploration state (module doc): per-episode draws, who explores, with what."""
 
     def __init__(self, scenarios: Sequence[Scenario], T: int, n: int, v_max: np.ndarray,
-                 p: float) -> None:
+                 p: float, forced: Sequence[tuple[int, int, int]] | None = None) -> None:
         from scn_mujoco.controllers.scn import action_offsets
 
         self.headings, _ = action_offsets()
         B = len(scenarios)
-        self.uniform = np.empty((B, T, n))
-        self.choice = np.empty((B, T, n), dtype=np.int64)
-        for b, s in enumerate(scenarios):
-            rng = np.random.default_rng([EXPLORE_STREAM, int(s.seed)])
-            self.uniform[b] = rng.random((T, n))
-            self.choice[b] = rng.integers(len(self.headings), size=(T, n))
-        self.p = float(p)
+        if forced is None:
+            self.uniform = np.empty((B, T, n))
+            self.choice = np.empty((B, T, n), dtype=np.int64)
+            for b, s in enumerate(scenarios):
+                rng = np.random.default_rng([EXPLORE_STREAM, int(s.seed)])
+                self.uniform[b] = rng.random((T, n))
+                self.choice[b] = rng.integers(len(self.headings), size=(T, n))
+            self.p = float(p)
+        else:  # one start per episode, where scheduled
+            self.uniform = np.ones((B, T, n))
+            self.choice = np.zeros((B, T, n), dtype=np.int64)
+            for b, (k, a, j) in enumerate(forced):
+                self.uniform[b, k, a], self.choice[b, k, a] = 0.0, j
+            self.p = 0.5
         self.speed = np.minimum(ACTION_SPEED, v_max)  # (B, n)
         self.left = np.zeros((B, n), dtype=np.int64)  # control steps of exploration left
         self.velocity = np.zeros((B, n, 2))
@@ -350,19 +382,20 @@ def batch_runner(scenario: Scenario, robot: RobotSpec) -> BatchRunner:
 
 def run_social_force_batch(
     scenarios: Sequence[Scenario], robot: RobotSpec, *, max_steps: int | None = None,
-    explore: float = 0.0,
+    explore: float = 0.0, forced: Sequence[tuple[int, int, int]] | None = None,
 ) -> list[EpisodeResult]:
     """Run every scenario with all agents on social force; returns one result per scenario.
 
     Uses this process's :class:`BatchRunner` for the arena, n and robot (compiled once).
-    ``explore``: probability per control step and agent of an exploration (module doc).
+    ``explore``: probability per control step and agent of an exploration; ``forced``: one
+    scheduled candidate action per scenario instead (module doc).
     """
     if not scenarios:
         return []
     first = scenarios[0]
     if any(s.n_agents != first.n_agents or s.arena != first.arena for s in scenarios):
         raise ConfigError("a batch needs scenarios of one arena and one agent count")
-    return batch_runner(first, robot).run(scenarios, max_steps, explore=explore)
+    return batch_runner(first, robot).run(scenarios, max_steps, explore=explore, forced=forced)
 
 
 def stack_batch_params(scenarios: Sequence[Scenario]) -> dict[str, np.ndarray]:

@@ -105,3 +105,30 @@ def test_exploration_probability_is_checked() -> None:
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ConfigError, match="exploration probability"):
             run_social_force_batch([sc], load_robot("disc"), max_steps=2, explore=bad)
+
+
+def test_forced_branches_share_the_past_and_execute_their_candidate() -> None:
+    arena = make_arena("atrium")
+    disc = load_robot("disc")
+    sc = scenario_from_seed(arena, 4, 3)
+    plain = run_social_force_batch([sc], disc, max_steps=40)[0]
+    k, a = 12, 2
+    forced = [(k, a, j) for j in (0, 15, 30)]
+    runs = BatchRunner(sc, disc, lanes=2).run([sc] * 3, max_steps=40, forced=forced)
+    headings, _ = action_offsets()
+    ends = []
+    for (_, _, j), r in zip(forced, runs, strict=True):
+        np.testing.assert_array_equal(r.positions[: k + 1], plain.positions[: k + 1])
+        assert r.explore_starts.sum() == 1 and r.explore_starts[k, a]
+        d = r.positions[k + T_F, a] - r.positions[k + 1, a]
+        to_goal = sc.goals[a] - r.positions[k, a]
+        rel = np.arctan2(d[1], d[0]) - np.arctan2(to_goal[1], to_goal[0])
+        assert abs((rel - headings[j] + np.pi) % (2 * np.pi) - np.pi) < 1e-2
+        ends.append(r.positions[k + T_F, a])
+    assert np.linalg.norm(ends[0] - ends[2]) > 0.5  # right and left of the goal direction
+    with pytest.raises(ConfigError, match="not both"):
+        run_social_force_batch([sc], disc, max_steps=5, explore=0.1, forced=[(1, 0, 0)])
+    with pytest.raises(ConfigError, match="outside"):
+        run_social_force_batch([sc], disc, max_steps=5, forced=[(1, 0, 31)])
+    with pytest.raises(ConfigError, match="forced actions for"):
+        run_social_force_batch([sc], disc, max_steps=5, forced=[(1, 0, 0)] * 2)

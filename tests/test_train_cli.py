@@ -13,6 +13,7 @@ from scn_mujoco.cli import main
 from scn_mujoco.training.checkpoint import read_metadata
 from scn_mujoco.training.dataset import open_dataset
 from scn_mujoco.training.generate import DatasetSpec, generate_dataset
+from scn_mujoco.training.windows import WindowSpec
 
 
 @pytest.fixture(scope="module")
@@ -142,3 +143,32 @@ def test_evaluate_reports_the_information_gain_on_explored_windows(
     assert r["info_gain_explored_nats"] == pytest.approx(want, abs=1e-9)
     assert r["info_gain_explored_nats"] != pytest.approx(r["info_gain_nats"], abs=1e-6)
     assert "info_gain_explored_nats" not in json.loads(plain.read_text())["datasets"]["X_C,2"]
+    both = tmp_path / "b.json"  # two files of one name: both reported, the second by its path
+    assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--dataset",
+                 str(explore), "--checkpoint", str(act), "--context-checkpoint", str(ctx),
+                 "--split", "all", "--spread-windows", "0", "--json", str(both)]) == 0
+    reps = json.loads(both.read_text())["datasets"]
+    assert list(reps) == ["X_C,2", f"X_C,2 ({explore})"]
+    assert reps[f"X_C,2 ({explore})"]["info_gain_explored_nats"] == r["info_gain_explored_nats"]
+
+
+def test_explored_only_trains_on_the_counterfactual_windows(tiny: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture):
+    explore = tmp_path / "e2.h5"
+    generate_dataset(explore, DatasetSpec("atrium", 2, 12, 33, explore=0.3), workers=1,
+                     chunk_size=6, progress=False)
+    out = tmp_path / "x.safetensors"
+    assert main(["train", *BASE, "--epochs", "1", "--dataset", str(explore), "--out", str(out),
+                 "--explored-only"]) == 0
+    meta = read_metadata(out)
+    with open_dataset(explore) as ds:
+        train_ids, _ = ds.validation_split(0.25)
+        ex = ds.examples(train_ids, windows=WindowSpec(stride=2))
+        want = int(ds.explored(ex).sum())
+    assert 0 < want < len(ex)
+    assert meta["datasets"][0]["explored_only"] == {"train_examples": want}
+    assert meta["training"]["options"]["explored_only"] is True
+    capsys.readouterr()
+    assert _train(tiny, tmp_path / "y.safetensors", "--explored-only") == 2
+    err = capsys.readouterr().err
+    assert "--explored-only" in err and len(err.strip().splitlines()) == 1

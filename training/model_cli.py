@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -23,7 +24,10 @@ TRAIN_OPTIONS: dict[str, Any] = {
     "agents": None, "dataset": None, "no_action": False, "epochs": 30, "batch_size": 10_000,
     "lr": 1e-3, "seed": 0, "max_examples": None, "val_fraction": 0.05,
     "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
+    "explored_only": False,
 }
+#: Options added after checkpoints were first written: what those checkpoints ran with.
+LATER_OPTIONS = {"explored_only": False}
 
 
 def add_model_parsers(sub: argparse._SubParsersAction) -> None:
@@ -55,6 +59,10 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--stride", type=int, default=None, help="window stride (default 1)")
     t.add_argument("--windows", default=None, choices=LAST_RULES,
                    help="last window rule (default inside; see `dataset info --help`)")
+    t.add_argument("--explored-only", action="store_const", const=True, default=None,
+                   help="train, validate and test on the explored windows only (datasets made "
+                        "with `dataset generate --explore`: actions drawn independently of the "
+                        "context); --max-examples subsamples before this filter")
     t.add_argument("--resume", action="store_true",
                    help="continue the checkpoint at --out with its recorded options")
     t.add_argument("--max-steps", type=int, default=None,
@@ -150,6 +158,8 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     from scn_mujoco.training.checkpoint import read_metadata
 
     recorded = read_metadata(out).get("training", {}).get("options")
+    if isinstance(recorded, dict):
+        recorded = {**LATER_OPTIONS, **recorded}
     if not isinstance(recorded, dict) or set(recorded) != set(TRAIN_OPTIONS):
         raise CheckpointError(f"--resume: checkpoint {out} records no training options "
                               "(written by an older trainer); train it again into a new --out")
@@ -171,6 +181,15 @@ def _subset(rng: np.random.Generator, size: int, keep: int | None) -> np.ndarray
     if keep is None or size <= keep:
         return None
     return np.sort(rng.choice(size, keep, replace=False))
+
+
+def _only(ex: Any, keep: Any) -> Any:
+    """``ex`` restricted to the windows ``keep(ex)`` marks (None: all)."""
+    if keep is None:
+        return ex
+    m = keep(ex)
+    return dataclasses.replace(ex, inputs=ex.inputs[m], tokens=ex.tokens[m],
+                               experiment=ex.experiment[m], agent=ex.agent[m], time=ex.time[m])
 
 
 def handle_train(args: argparse.Namespace) -> int:
@@ -208,6 +227,10 @@ def handle_train(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     rng = np.random.default_rng(o["seed"])
     for ds in _open(o["dataset"], o["agents"]):
+        if o["explored_only"] and ds.explore == 0:
+            raise ConfigError(f"--explored-only: {ds.path} was made without exploration "
+                              "(`dataset generate --explore P`)")
+        keep = ds.explored if o["explored_only"] else None
         train_ids, val_ids = ds.validation_split(o["val_fraction"])
         counted: list[int] = []
 
@@ -217,21 +240,26 @@ def handle_train(args: argparse.Namespace) -> int:
             return _subset(rng, total, o["max_examples"])
 
         train_ex = ds.examples(train_ids, with_action=with_action, windows=windows, select=pick)
+        subset = len(train_ex) < counted[0]
+        train_ex = _only(train_ex, keep)
         inputs, tokens = train_ex.inputs, train_ex.tokens
         identity = dict(ds.identity(), windows=windows.to_dict(),
                         train_experiments=int(train_ids.size), val_experiments=int(val_ids.size),
                         train_examples=counted[0])
-        if len(train_ex) < counted[0]:
+        if subset:
             identity["train_subset"] = {"size": int(o["max_examples"]), "seed": o["seed"]}
+        if keep is not None:
+            identity["explored_only"] = {"train_examples": len(train_ex)}
         del train_ex
         val_x = val_t = None
         if val_ids.size:
             vrng = np.random.default_rng([o["seed"], 1])
-            val_ex = ds.examples(val_ids, with_action=with_action, windows=windows,
-                                 select=lambda t, r=vrng: _subset(r, t, o["max_val_examples"]))
+            val_ex = _only(ds.examples(
+                val_ids, with_action=with_action, windows=windows,
+                select=lambda t, r=vrng: _subset(r, t, o["max_val_examples"])), keep)
             val_x, val_t = val_ex.inputs, val_ex.tokens
-        test_ex = None if args.no_test else ds.examples("test", with_action=with_action,
-                                                         windows=windows)
+        test_ex = None if args.no_test else _only(
+            ds.examples("test", with_action=with_action, windows=windows), keep)
         data.append(TrainData(name=ds.name, inputs=inputs, tokens=tokens,
                               test_inputs=None if test_ex is None else test_ex.inputs,
                               test_tokens=None if test_ex is None else test_ex.tokens,
@@ -301,7 +329,8 @@ def handle_evaluate(args: argparse.Namespace) -> int:
                                          topologies(args.agents, model.config.K))
                 r["entropy_spread_nats"] = float(np.median(spread))
                 r["entropy_spread_windows"] = int(pick.size)
-        reports[ds.name] = r
+        key = ds.name if ds.name not in reports else f"{ds.name} ({ds.path})"  # two X_C,4 files
+        reports[key] = r
         ds.close()
     text = format_tables(reports)
     print(f"checkpoint {path} ({'P(tau | M, a)' if with_action else 'P(tau | M)'}),"
