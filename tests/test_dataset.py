@@ -17,7 +17,7 @@ import pytest
 from scn_mujoco.errors import DatasetError
 from scn_mujoco.topology import BraidExtractionError, braid_from_positions, to_agent_frame
 from scn_mujoco.training.dataset import T_MAX, open_dataset
-from scn_mujoco.training.dataset_cli import add_dataset_parser
+from scn_mujoco.training.dataset_cli import add_dataset_parser, info_markdown
 from scn_mujoco.training.examples import STATUS_DROPPED, STATUS_NONE, STATUS_VALID
 from scn_mujoco.training.features import POSITION_SCALE
 from scn_mujoco.training.generate import (
@@ -338,6 +338,7 @@ def test_explore_dataset_records_which_windows_have_counterfactual_actions(
                 zip(ex.experiment, ex.agent, ex.time, strict=True)]
         np.testing.assert_array_equal(flags, want)
         assert 0 < flags.sum() < len(flags)
+        assert "Exploration: probability 0.2 " in info_markdown(ds)
     with open_dataset(atrium) as ds:  # all social force: no explored window, no extra array
         assert ds.explore == 0.0 and not ds.explored(ds.examples("all")).any()
         assert "explore_start" not in ds._file

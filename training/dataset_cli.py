@@ -102,6 +102,9 @@ def info_markdown(ds: Dataset, windows: WindowSpec = PROJECT_WINDOWS) -> str:
         f"Experiments last {mean_len:.1f} control steps on average ({mean_len * ds.attrs['dt']:.1f}"
         f" s, max {int(ds.lengths.max())}); every agent arrived in {100 * arrived:.1f} % of them;"
         f" robots touched in {100 * contact:.1f} %.",
+        *([f"Exploration: probability {ds.explore} per control step and agent of one of the"
+           " planner's candidate actions instead of social force (`dataset generate"
+           " --explore`)."] if ds.explore > 0 else []),
         "",
         "| split | experiments | examples | examples per experiment | dropped windows |",
         "|---|---:|---:|---:|---:|",
