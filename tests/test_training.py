@@ -224,3 +224,15 @@ def test_training_stops_at_the_learning_rate_floor(tmp_path: Path) -> None:
     assert res.stopped == "lr_floor" and res.epochs == 2
     again = tiny_train(tmp_path, "floor2", resume_from=res.path, **kw)
     assert again.stopped == "lr_floor" and again.epochs == 2 and again.steps == res.steps
+
+
+def test_resuming_a_finished_run_in_place_leaves_its_checkpoint_untouched(tmp_path: Path) -> None:
+    res = tiny_train(tmp_path, "done", epochs=2)
+    files = sorted(tmp_path.iterdir())
+    before = {f.name: f.read_bytes() for f in files}
+    again = tiny_train(tmp_path, "done", epochs=2, resume_from=res.path)
+    assert {f.name: f.read_bytes() for f in sorted(tmp_path.iterdir())} == before
+    assert (again.epochs, again.steps, again.stopped) == (2, res.steps, "epochs")
+    assert again.metrics["test"] == res.metrics["test"] and again.metrics["test"]
+    more = tiny_train(tmp_path, "done", epochs=3, resume_from=res.path)  # a raised target trains
+    assert more.epochs == 3 and more.steps > res.steps

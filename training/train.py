@@ -264,9 +264,14 @@ class _Run:
                  record: Mapping[str, Any] | None = None) -> None:
         self.datasets, self.config, self.out_path = list(datasets), config, out_path
         self.record = dict(record or {})
+        #: resuming the checkpoint at out_path itself (a finished one is then left untouched)
+        self.in_place = (resume_from is not None
+                         and Path(resume_from).resolve() == Path(out_path).resolve())
+        self.recorded_metrics: dict[str, Any] | None = None
         if resume_from is not None:
             model, meta = load_checkpoint(resume_from, expect_n=config.n,
                                           expect_action=config.with_action)
+            self.recorded_metrics = meta.get("metrics")
             training = meta.get("training", {})
             recorded = TrainConfig.from_dict(training.get("config"), f"checkpoint {resume_from}")
             diff = recorded.differences(config)
@@ -336,6 +341,13 @@ class _Run:
         s, c = self.state, self.config
         t_start = time.perf_counter() - s.wall_s
         stopped = "lr_floor" if s.stopped == "lr_floor" else "epochs"
+        if self.in_place and s.batch == 0 and (stopped == "lr_floor" or s.epoch >= c.epochs):
+            # A finished run resumed in place: nothing to train, and the checkpoint (its
+            # creation time included) stays as it is.
+            return TrainResult(path=checkpoint_paths(self.out_path)[0], epochs=s.epoch,
+                               steps=s.steps, final_loss=s.history[-1]["loss"] if s.history
+                               else math.nan, lr=s.lr, stopped=stopped, history=s.history,
+                               metrics=self.recorded_metrics or self.metrics())
         while s.epoch < c.epochs and stopped != "lr_floor":
             done = run_epoch(self, max_steps, save_every_s, progress, t_start)
             s.wall_s = time.perf_counter() - t_start
