@@ -325,20 +325,17 @@ class _Exploration:
 
         self.headings, _ = action_offsets()
         B = len(scenarios)
+        #: (B, T, n) where an agent free to explore starts one, and with which candidate
+        self.wants = np.zeros((B, T, n), dtype=bool)
+        self.choice = np.zeros((B, T, n), dtype=np.int64)
         if forced is None:
-            self.uniform = np.empty((B, T, n))
-            self.choice = np.empty((B, T, n), dtype=np.int64)
             for b, s in enumerate(scenarios):
                 rng = np.random.default_rng([EXPLORE_STREAM, int(s.seed)])
-                self.uniform[b] = rng.random((T, n))
+                self.wants[b] = rng.random((T, n)) < p
                 self.choice[b] = rng.integers(len(self.headings), size=(T, n))
-            self.p = float(p)
         else:  # one start per episode, where scheduled
-            self.uniform = np.ones((B, T, n))
-            self.choice = np.zeros((B, T, n), dtype=np.int64)
             for b, (k, a, j) in enumerate(forced):
-                self.uniform[b, k, a], self.choice[b, k, a] = 0.0, j
-            self.p = 0.5
+                self.wants[b, k, a], self.choice[b, k, a] = True, j
         self.speed = np.minimum(ACTION_SPEED, v_max)  # (B, n)
         self.left = np.zeros((B, n), dtype=np.int64)  # control steps of exploration left
         self.velocity = np.zeros((B, n, 2))
@@ -349,7 +346,7 @@ class _Exploration:
         """Replace ``v_next`` (live episodes, in place) by the explorations of step ``k``."""
         left = self.left[live]
         left[arrived] = 0
-        start = (left == 0) & ~arrived & (self.uniform[live, k] < self.p)
+        start = (left == 0) & ~arrived & self.wants[live, k]
         bl, al = np.nonzero(start)
         if bl.size:
             to_goal = goals[bl, al] - pos[bl, al]

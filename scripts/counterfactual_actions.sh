@@ -37,11 +37,6 @@ mkdir -p data "$M"
 "$CLI" dataset generate --arena atrium --agents 4 --experiments 60000 --seed 201 --explore 0.1 \
   --out data/XE_C4.h5 --workers 2 --resume --no-progress
 [ -f data/heldout_X_C4.h5 ] || bash scripts/make_heldout.sh
-finished() {  # the checkpoint's run reached its epochs (or the LR floor)
-  .venv/bin/python -c 'import json, sys; t = json.load(open(sys.argv[1]))["training"]
-s, c = t["state"], t["config"]
-sys.exit(0 if s["stopped"] == "lr_floor" or s["epoch"] >= c["epochs"] else 1)' "${1%.safetensors}.json"
-}
 for which in explore explored; do
   epochs=3; only=""
   [ "$which" = explored ] && { epochs=20; only="--explored-only"; }
@@ -49,9 +44,7 @@ for which in explore explored; do
     ck=$M/${which}_n4_${kind}.safetensors
     flag=""; [ "$kind" = context ] && flag="--no-action"
     log=$M/${which}_n4_${kind}.train.log
-    if [ -f "$ck" ] && finished "$ck"; then
-      continue
-    elif [ -f "$ck" ]; then
+    if [ -f "$ck" ]; then  # a finished checkpoint: train says so and returns at once
       "$CLI" train --out "$ck" --resume --save-every 300 $threads > "$log" 2>&1 &
     else
       "$CLI" train --agents 4 --dataset data/XE_C4.h5 --out "$ck" $flag $only --epochs "$epochs" \

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from scn_mujoco.arenas import make_arena
 from scn_mujoco.batch import run_social_force_batch
@@ -42,9 +43,7 @@ from scn_mujoco.training.windows import label_window_set
 
 def word_entropy(tokens: np.ndarray) -> float:
     """Entropy [nats] of the empirical distribution of the rows of ``tokens`` (A, K)."""
-    _, counts = np.unique(tokens, axis=0, return_counts=True)
-    p = counts / counts.sum()
-    return float(-(p * np.log(p)).sum())
+    return float(stats.entropy(np.unique(tokens, axis=0, return_counts=True)[1]))
 
 
 def gain_over_mixture(model, x: np.ndarray, tokens: np.ndarray) -> float:
@@ -74,7 +73,7 @@ def branches(arena_name: str, n: int, states: int, seed: int):
         positions (S * A, T_b, n, 2) [m] (each branch held at its last sample after it ends),
         starts, goals (S * A, n, 2), lengths (S * A,), agent (S * A,), T (S * A,), valid (S * A,)
         (the word is well defined), tokens (S * A, K), with A = N_ACTIONS branches per state
-        in candidate order.
+        in candidate order; and the number of experiments without a usable window.
     """
     arena = make_arena(arena_name)
     robot = load_robot("disc")

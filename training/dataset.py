@@ -128,6 +128,12 @@ class Examples:
     def __len__(self) -> int:
         return int(self.tokens.shape[0])
 
+    def take(self, mask: np.ndarray) -> Examples:
+        """The examples where ``mask`` (N,) is True, in order."""
+        return dataclasses.replace(self, inputs=self.inputs[mask], tokens=self.tokens[mask],
+                                   experiment=self.experiment[mask], agent=self.agent[mask],
+                                   time=self.time[mask])
+
 
 def _blocks(ids: np.ndarray, block: int) -> Iterator[tuple[int, int, np.ndarray]]:
     """Contiguous ranges [e0, e1) covering sorted ``ids``, with the ids inside each (global)."""
@@ -179,9 +185,9 @@ class Dataset:
         out = np.zeros(len(ex), dtype=bool)
         if self.explore > 0 and len(ex):
             for e0, e1, _ in _blocks(np.unique(ex.experiment), READ_BLOCK):
+                lo, hi = np.searchsorted(ex.experiment, [e0, e1])  # examples are by experiment
                 block = self._file["explore_start"][e0:e1]
-                m = (ex.experiment >= e0) & (ex.experiment < e1)
-                out[m] = block[ex.experiment[m] - e0, ex.agent[m], ex.time[m]]
+                out[lo:hi] = block[ex.experiment[lo:hi] - e0, ex.agent[lo:hi], ex.time[lo:hi]]
         return out
 
     # --- splits ------------------------------------------------------------------------------

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -26,8 +25,8 @@ TRAIN_OPTIONS: dict[str, Any] = {
     "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
     "explored_only": False,
 }
-#: Options added after checkpoints were first written: what those checkpoints ran with.
-LATER_OPTIONS = {"explored_only": False}
+#: Options added after checkpoints were first written (those checkpoints ran with the default).
+LATER_OPTIONS = ("explored_only",)
 
 
 def add_model_parsers(sub: argparse._SubParsersAction) -> None:
@@ -159,7 +158,7 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
     recorded = read_metadata(out).get("training", {}).get("options")
     if isinstance(recorded, dict):
-        recorded = {**LATER_OPTIONS, **recorded}
+        recorded = {**{k: TRAIN_OPTIONS[k] for k in LATER_OPTIONS}, **recorded}
     if not isinstance(recorded, dict) or set(recorded) != set(TRAIN_OPTIONS):
         raise CheckpointError(f"--resume: checkpoint {out} records no training options "
                               "(written by an older trainer); train it again into a new --out")
@@ -185,11 +184,7 @@ def _subset(rng: np.random.Generator, size: int, keep: int | None) -> np.ndarray
 
 def _only(ex: Any, keep: Any) -> Any:
     """``ex`` restricted to the windows ``keep(ex)`` marks (None: all)."""
-    if keep is None:
-        return ex
-    m = keep(ex)
-    return dataclasses.replace(ex, inputs=ex.inputs[m], tokens=ex.tokens[m],
-                               experiment=ex.experiment[m], agent=ex.agent[m], time=ex.time[m])
+    return ex if keep is None else ex.take(keep(ex))
 
 
 def handle_train(args: argparse.Namespace) -> int:
@@ -218,6 +213,15 @@ def handle_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-train-s must be a positive number of seconds, got "
                           f"{args.max_train_s}")
     o = _resolve_options(args, out)
+    if args.resume:
+        from scn_mujoco.training.checkpoint import read_metadata
+        from scn_mujoco.training.train_config import TrainState
+
+        state = TrainState.from_dict(read_metadata(out)["training"].get("state"),
+                                     f"checkpoint {out}")
+        if state.finished(o["epochs"]):  # before any data is loaded; the file stays as it is
+            print(f"{out}: finished ({state.epoch} epochs, {state.steps} steps); nothing to train")
+            return 0
     with_action = not o["no_action"]
     config = TrainConfig(n=o["agents"], with_action=with_action, epochs=o["epochs"],
                          batch_size=o["batch_size"], lr=o["lr"], seed=o["seed"],

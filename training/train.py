@@ -341,7 +341,7 @@ class _Run:
         s, c = self.state, self.config
         t_start = time.perf_counter() - s.wall_s
         stopped = "lr_floor" if s.stopped == "lr_floor" else "epochs"
-        if self.in_place and s.batch == 0 and (stopped == "lr_floor" or s.epoch >= c.epochs):
+        if self.in_place and s.finished(c.epochs):
             # A finished run resumed in place: nothing to train, and the checkpoint (its
             # creation time included) stays as it is.
             return TrainResult(path=checkpoint_paths(self.out_path)[0], epochs=s.epoch,

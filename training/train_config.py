@@ -158,6 +158,11 @@ class TrainState:
         out.history = list(out.history)
         return out
 
+    def finished(self, epochs: int) -> bool:
+        """Nothing is left to train for a target of ``epochs``: converged to the LR floor or
+        ``epochs`` epochs complete (and no epoch half done)."""
+        return self.batch == 0 and (self.stopped == "lr_floor" or self.epoch >= epochs)
+
     def save_rng(self) -> None:
         """Record the torch CPU RNG state (mid-epoch checkpoints)."""
         self.rng = base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode()
