@@ -62,7 +62,8 @@ def test_build_inputs_hand_example() -> None:
     layout = feature_layout(2).to_dict()
     assert layout == {
         "n": 2, "T_p": 4, "T_f": 3, "position_scale": POSITION_SCALE,
-        "order": "self-first-then-increasing-index", "n_features": 5,
+        "order": "self-first-then-increasing-index", "action_features": "positions",
+        "n_features": 5,
     }  # fmt: skip
     assert feature_layout(3, with_action=False).T_f == 0
     with pytest.raises(ConfigError):
@@ -210,3 +211,25 @@ def test_shared_context_fast_path_matches_log_prob() -> None:
     for b in (0, 4):
         lp = model.log_prob(np.repeat(x[b : b + 1], len(words), 0), words)
         np.testing.assert_allclose(lp, np.log(dist[b]), atol=1e-4)
+
+
+def test_relative_action_features_by_hand() -> None:
+    from scn_mujoco.training.features import relative_action
+
+    rng = np.random.default_rng(3)
+    ctx, act = rng.normal(size=(4, 4, 3, 2)), rng.normal(size=(4, 3, 2))
+    x = build_inputs(ctx, act)
+    y = relative_action(x, 3)
+    for b in range(4):
+        for s in range(1, 4):
+            for j in (1, 2):
+                cv = ctx[b, 3, j] + s * (ctx[b, 3, j] - ctx[b, 2, j])
+                np.testing.assert_allclose(y[b, 3 + s, 2 * j:2 * j + 2],
+                                           (act[b, s - 1] - cv) / POSITION_SCALE, atol=1e-6)
+    np.testing.assert_array_equal(y[:, :4], x[:, :4])  # context steps untouched
+    np.testing.assert_array_equal(y[:, 4:, [0, 1, 6]], x[:, 4:, [0, 1, 6]])
+    np.testing.assert_array_equal(relative_action(y, 3), y)  # idempotent
+    torch_y = relative_action(torch.from_numpy(x), 3).numpy()
+    np.testing.assert_allclose(torch_y, y, atol=1e-7)
+    with pytest.raises(ConfigError, match="action features"):
+        ModelConfig(n=3, action_features="velocities")

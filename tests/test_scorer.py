@@ -154,3 +154,18 @@ def test_shipped_planner_decides_as_with_the_reference_model_call(n: int) -> Non
             np.testing.assert_allclose(info["cost_H"][free], H, atol=2e-5)
             cost = utility_cost(info["cost_E"][free], H, p.lam, p.e_scale)
             assert np.flatnonzero(free)[int(np.argmin(cost))] == info["chosen_action"]
+
+
+@pytest.mark.parametrize(("n", "shared"), [(2, True), (4, False), (4, True)])
+def test_relative_action_features_fast_scorer_equals_log_prob_and_plain_tree(
+        n: int, shared: bool) -> None:
+    torch.manual_seed(n)
+    model = TopologyPredictor(ModelConfig(n=n, hidden=16, action_features="relative")).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.mul_(3.0)
+    words = topologies(n, 3)
+    x = inputs(model, 5, shared)
+    fast = model.topology_distribution(x, words)
+    np.testing.assert_allclose(fast, plain_tree_distribution(model, x, words), atol=2e-6)
+    np.testing.assert_allclose(fast, log_prob_table(model, x, words), atol=2e-6)

@@ -172,3 +172,60 @@ def test_explored_only_trains_on_the_counterfactual_windows(tiny: Path, tmp_path
     assert _train(tiny, tmp_path / "y.safetensors", "--explored-only") == 2
     err = capsys.readouterr().err
     assert "--explored-only" in err and len(err.strip().splitlines()) == 1
+
+
+def test_relative_action_features_are_recorded_and_read_back(tiny: Path, tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture):
+    from scn_mujoco.training.checkpoint import load_checkpoint
+    from scn_mujoco.topology import topologies
+    from scn_mujoco.training.features import relative_action
+
+    out = tmp_path / "r.safetensors"
+    assert _train(tiny, out, "--epochs", "1", "--action-features", "relative") == 0
+    meta = read_metadata(out)
+    assert meta["feature_layout"]["action_features"] == "relative"
+    assert meta["training"]["options"]["action_features"] == "relative"
+    assert meta["training"]["config"]["action_features"] == "relative"
+    model, _ = load_checkpoint(out)
+    assert model.config.action_features == "relative"
+    with open_dataset(tiny) as ds:
+        ex = ds.examples(ds.split("test"), windows=WindowSpec(stride=2))
+    x, words = ex.inputs[:20], ex.tokens[:20]
+    # the model reads the relative features of whatever it is given: raw inputs and their
+    # transform score the same, and positions-only reading of the same weights differs
+    lp = model.log_prob(x, words)
+    np.testing.assert_allclose(model.log_prob(relative_action(x, 2), words), lp, atol=1e-6)
+    plain = type(model)(type(model.config)(**{**model.config.to_dict(),
+                                              "action_features": "positions"}))
+    plain.load_state_dict(model.state_dict())
+    assert np.abs(plain.log_prob(x, words) - lp).max() > 1e-4
+    capsys.readouterr()
+    # a resume may not switch it
+    assert main(["train", "--out", str(out), "--resume", "--action-features", "positions"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--action-features" in err[0]
+    # the context model of that architecture reads its own constant-velocity extrapolation: the
+    # same as the action model given exactly that action
+    ctx = tmp_path / "c.safetensors"
+    assert _train(tiny, ctx, "--epochs", "1", "--no-action", "--action-features",
+                  "relative") == 0
+    cmodel, _ = load_checkpoint(ctx)
+    assert cmodel.config.action_features == "relative" and not cmodel.config.with_action
+    with open_dataset(tiny) as ds:
+        cx = ds.examples(ds.split("test"), with_action=False,
+                         windows=WindowSpec(stride=2)).inputs[:20]
+    as_action = type(model)(type(model.config)(**{**cmodel.config.to_dict(),
+                                                  "with_action": True}))
+    as_action.load_state_dict(cmodel.state_dict())
+    cv = cx[:, 3:4, :2] + np.arange(1, 4)[None, :, None] * (cx[:, 3:4, :2] - cx[:, 2:3, :2])
+    ax = np.concatenate([cx, np.zeros((20, 3, cx.shape[2]), np.float32)], axis=1)
+    ax[:, 4:, :2], ax[:, 4:, -1] = cv, 1.0
+    np.testing.assert_allclose(cmodel.log_prob(cx, words), as_action.log_prob(ax, words),
+                               atol=1e-5)
+    words_all = topologies(2, 3)
+    np.testing.assert_allclose(cmodel.topology_distribution(cx[:3], words_all),
+                               np.exp(np.stack([cmodel.log_prob(
+                                   np.repeat(cx[b:b + 1], len(words_all), 0),
+                                   np.array([list(t.word) + [0] * (3 - len(t.word))
+                                             for t in words_all], np.int8))
+                                   for b in range(3)])), atol=2e-6)

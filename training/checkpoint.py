@@ -38,7 +38,7 @@ from scn_mujoco.constants import T_H
 from scn_mujoco.errors import CheckpointError
 from scn_mujoco.topology.tokens import token_names
 
-from .features import AGENT_ORDER, POSITION_SCALE, FeatureLayout
+from .features import ACTION_FEATURES, AGENT_ORDER, POSITION_SCALE, FeatureLayout
 from .model import ModelConfig, TopologyPredictor
 
 #: Identifier and version of the checkpoint layout described in this module.
@@ -106,7 +106,8 @@ def build_meta(
     """The description stored with a model (see module docstring)."""
     c = model.config
     layout = FeatureLayout(
-        n=c.n, T_p=c.T_p, T_f=c.T_f if c.with_action else 0, position_scale=POSITION_SCALE
+        n=c.n, T_p=c.T_p, T_f=c.T_f if c.with_action else 0, position_scale=POSITION_SCALE,
+        action_features=c.action_features,
     )
     meta = {
         "format": CHECKPOINT_FORMAT,
@@ -301,6 +302,13 @@ def load_checkpoint(
             f"with agent order {layout.get('order')!r}; this program builds "
             f"{POSITION_SCALE} m, {AGENT_ORDER!r}"
         )
+    # Checkpoints written before the option existed read positions.
+    action_features = layout.get("action_features", ACTION_FEATURES[0])
+    if action_features not in ACTION_FEATURES:
+        raise CheckpointError(
+            f"checkpoint {weights} reads its action as {action_features!r}; this program knows "
+            f"{', '.join(ACTION_FEATURES)}"
+        )
     hp, win = meta["hyperparameters"], meta["windows"]
     config = ModelConfig(
         n=n,
@@ -312,6 +320,7 @@ def load_checkpoint(
         K=int(win["K"]),
         T_p=int(win["T_p"]),
         T_f=int(win["T_f"]),
+        action_features=action_features,
     )
     model = TopologyPredictor(config)
     try:

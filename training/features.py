@@ -13,6 +13,20 @@ Agent 0 is the planning agent, then the other agents in increasing agent index
 (``"self-first-then-increasing-index"``). Positions are divided by :data:`POSITION_SCALE`.
 On context steps every agent's xy is filled and ``is_action = 0``; on action steps only the
 planning agent's xy is filled (the others are 0) and ``is_action = 1``.
+
+Action features (a model option, :data:`ACTION_FEATURES`, recorded in its checkpoint):
+
+* ``"positions"`` (the paper's, the default): the layout above;
+* ``"relative"`` (chosen here): the model fills the empty slots of action step s = 1..T_f with
+  the planning agent's offset from each other agent's constant-velocity extrapolation,
+  ``a_s - (x_j(T) + s (x_j(T) - x_j(T - 1)))`` for j = 1..n-1 (same scale). It is a fixed linear
+  map of the inputs above (:func:`relative_action`), applied inside the model, so every caller
+  still builds the same inputs; it hands the encoder the quantity a braid turns on (who passes
+  whose x, and on which side) instead of leaving the subtraction to be learned. A context
+  model with this option reads, after its context, T_f steps of the planning agent's own
+  constant-velocity extrapolation in the same layout (:func:`constant_velocity_steps`): the
+  relative model's architecture without the action's information, the fair baseline for its
+  information gain.
 """
 
 from __future__ import annotations
@@ -31,6 +45,9 @@ POSITION_SCALE = 4.0
 #: Name of the agent ordering used in the feature vector.
 AGENT_ORDER = "self-first-then-increasing-index"
 
+#: How a model reads its action steps (module docstring); the first is the default.
+ACTION_FEATURES = ("positions", "relative")
+
 
 @dataclass(frozen=True)
 class FeatureLayout:
@@ -42,6 +59,7 @@ class FeatureLayout:
         T_f: action steps (0 for the context-only model).
         position_scale: divisor applied to positions [m].
         order: agent ordering inside a step.
+        action_features: how the model reads the action steps (:data:`ACTION_FEATURES`).
     """
 
     n: int
@@ -49,6 +67,7 @@ class FeatureLayout:
     T_f: int = T_F
     position_scale: float = POSITION_SCALE
     order: str = AGENT_ORDER
+    action_features: str = "positions"
 
     @property
     def n_features(self) -> int:
@@ -113,3 +132,57 @@ def build_inputs(context: np.ndarray, action: np.ndarray | None = None) -> np.nd
         out[:, t_p:, 0:2] = action / POSITION_SCALE
         out[:, t_p:, -1] = 1.0
     return out
+
+
+def check_action_features(name: str) -> str:
+    """``name`` if it is one of :data:`ACTION_FEATURES`, else ConfigError."""
+    if name not in ACTION_FEATURES:
+        raise ConfigError(f"action features must be one of {', '.join(ACTION_FEATURES)}, "
+                          f"got {name!r}")
+    return name
+
+
+def relative_action(inputs: Any, n: int, T_p: int = T_P) -> Any:
+    """The ``"relative"`` action features: a copy of inputs (B, T_p + T_f, 2n+1), numpy or torch,
+    whose action step s (1-based) holds in slots 2j, 2j+1 (j = 1..n-1) the planning agent's
+    position minus agent j's constant-velocity extrapolation s steps past the last context step.
+
+    Slots 0-1 and the flag are kept; applying it twice gives the same result.
+    """
+    if isinstance(inputs, np.ndarray):
+        out = inputs.copy()
+        steps = np.arange(1, inputs.shape[1] - T_p + 1, dtype=inputs.dtype)
+    else:
+        import torch
+
+        out = inputs.clone()
+        steps = torch.arange(1, inputs.shape[1] - T_p + 1, dtype=inputs.dtype,
+                             device=inputs.device)
+    last = inputs[:, T_p - 1, 2 : 2 * n]  # (B, 2(n-1)): agents 1..n-1 at T
+    velocity = last - inputs[:, T_p - 2, 2 : 2 * n]  # per step
+    own = inputs[:, T_p:, 0:2]  # (B, T_f, 2)
+    B, T_f = own.shape[0], own.shape[1]
+    extrapolated = last[:, None, :] + steps[None, :, None] * velocity[:, None, :]
+    tiled = np.tile(own, (1, 1, n - 1)) if isinstance(own, np.ndarray) else own.repeat(1, 1, n - 1)
+    out[:, T_p:, 2 : 2 * n] = tiled - extrapolated
+    return out
+
+
+def constant_velocity_steps(inputs: Any, T_f: int = T_F, T_p: int = T_P) -> Any:
+    """Context inputs (B, T_p, 2n+1), numpy or torch, followed by T_f action steps holding the
+    planning agent's constant-velocity extrapolation (slots 0-1, flag 1, other slots 0)."""
+    own = inputs[:, T_p - 1, 0:2]
+    velocity = own - inputs[:, T_p - 2, 0:2]
+    if isinstance(inputs, np.ndarray):
+        steps = np.arange(1, T_f + 1, dtype=inputs.dtype)
+        extra = np.zeros((inputs.shape[0], T_f, inputs.shape[2]), dtype=inputs.dtype)
+        cat = np.concatenate
+    else:
+        import torch
+
+        steps = torch.arange(1, T_f + 1, dtype=inputs.dtype, device=inputs.device)
+        extra = inputs.new_zeros((inputs.shape[0], T_f, inputs.shape[2]))
+        cat = torch.cat
+    extra[:, :, 0:2] = own[:, None, :] + steps[None, :, None] * velocity[:, None, :]
+    extra[:, :, -1] = 1.0
+    return cat([inputs[:, :T_p], extra], 1)

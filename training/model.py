@@ -36,7 +36,13 @@ from scn_mujoco.constants import K as K_DEFAULT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.topology.tokens import token_to_index, vocab_size
 
-from .features import n_features
+from .features import (
+    ACTION_FEATURES,
+    check_action_features,
+    constant_velocity_steps,
+    n_features,
+    relative_action,
+)
 
 ArrayLike = np.ndarray | Tensor
 
@@ -55,6 +61,9 @@ class ModelConfig:
         K: maximum braid word length (3 in the paper).
         T_p: context steps.
         T_f: action steps (used only with_action).
+        action_features: how the encoder reads the action steps, one of
+            :data:`~scn_mujoco.training.features.ACTION_FEATURES` (``"relative"``: the fixed map
+            :func:`~scn_mujoco.training.features.relative_action` applied to the inputs first).
     """
 
     n: int
@@ -66,6 +75,21 @@ class ModelConfig:
     K: int = K_DEFAULT
     T_p: int = T_P
     T_f: int = T_F
+    action_features: str = ACTION_FEATURES[0]
+
+    def __post_init__(self) -> None:
+        check_action_features(self.action_features)
+
+    @property
+    def relative(self) -> bool:
+        """True when the encoder reads the ``"relative"`` action features (a context model:
+        of its constant-velocity extrapolation)."""
+        return self.action_features == "relative"
+
+    @property
+    def encoder_steps(self) -> int:
+        """Steps the encoder reads: :attr:`n_steps`, plus T_f for a relative context model."""
+        return self.n_steps + (self.T_f if self.relative and not self.with_action else 0)
 
     @property
     def n_features(self) -> int:
@@ -204,7 +228,7 @@ class TopologyPredictor(nn.Module):
             (B, K, V) logits of tau_1 .. tau_K (positions after the first e are meaningless;
             mask them with :func:`loss_mask`).
         """
-        _, state = self.encoder(inputs)
+        _, state = self.encoder(self.encoder_inputs(inputs))
         start = torch.full_like(target_idx[:, :1], self.start_index)
         dec_in = torch.cat([start, target_idx[:, :-1]], dim=1)
         emb = self.dropout(self.embedding(dec_in))
@@ -212,6 +236,16 @@ class TopologyPredictor(nn.Module):
         return self.head(self.dropout(out))
 
     # ------------------------------------------------------------------ helpers
+    def encoder_inputs(self, inputs: ArrayLike) -> ArrayLike:
+        """What the encoder reads: the inputs, or their relative action features (numpy or
+        torch, as given)."""
+        c = self.config
+        if not c.relative:
+            return inputs
+        if not c.with_action:
+            inputs = constant_velocity_steps(inputs, c.T_f, c.T_p)
+        return relative_action(inputs, self.n, c.T_p)
+
     def _as_inputs(self, inputs: ArrayLike) -> Tensor:
         x = torch.as_tensor(inputs, dtype=torch.float32)
         c = self.config
@@ -268,7 +302,7 @@ class TopologyPredictor(nn.Module):
         self.eval()
         try:
             with torch.inference_mode():
-                _, state = self.encoder(x)
+                _, state = self.encoder(self.encoder_inputs(x))
                 prev = torch.full((x.shape[0], 1), self.start_index, dtype=torch.int64)
                 done = torch.zeros(x.shape[0], dtype=torch.bool)
                 out = []

@@ -16,6 +16,7 @@ import numpy as np
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.validation import check_output_file
 
+from .features import ACTION_FEATURES
 from .windows import LAST_RULES
 
 #: Training options recorded in a checkpoint and taken from it by --resume: option -> default.
@@ -23,10 +24,10 @@ TRAIN_OPTIONS: dict[str, Any] = {
     "agents": None, "dataset": None, "no_action": False, "epochs": 30, "batch_size": 10_000,
     "lr": 1e-3, "seed": 0, "max_examples": None, "val_fraction": 0.05,
     "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
-    "explored_only": False,
+    "explored_only": False, "action_features": "positions",
 }
 #: Options added after checkpoints were first written (those checkpoints ran with the default).
-LATER_OPTIONS = ("explored_only",)
+LATER_OPTIONS = ("explored_only", "action_features")
 
 
 def add_model_parsers(sub: argparse._SubParsersAction) -> None:
@@ -62,6 +63,12 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                    help="train, validate and test on the explored windows only (datasets made "
                         "with `dataset generate --explore`: actions drawn independently of the "
                         "context); --max-examples subsamples before this filter")
+    t.add_argument("--action-features", default=None, choices=ACTION_FEATURES,
+                   help="how the action model reads its action steps: positions (the paper's, "
+                        "default) or relative (also the planning agent's offset from each other "
+                        "agent's constant-velocity extrapolation; with --no-action the encoder "
+                        "reads that extrapolation in the same layout: the relative model's "
+                        "architecture without the action; see features.py)")
     t.add_argument("--resume", action="store_true",
                    help="continue the checkpoint at --out with its recorded options")
     t.add_argument("--max-steps", type=int, default=None,
@@ -225,7 +232,7 @@ def handle_train(args: argparse.Namespace) -> int:
     with_action = not o["no_action"]
     config = TrainConfig(n=o["agents"], with_action=with_action, epochs=o["epochs"],
                          batch_size=o["batch_size"], lr=o["lr"], seed=o["seed"],
-                         hidden=o["hidden"])
+                         hidden=o["hidden"], action_features=o["action_features"])
     windows = WindowSpec(stride=o["stride"], last=o["windows"])
     data = []
     t0 = time.perf_counter()

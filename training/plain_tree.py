@@ -43,7 +43,7 @@ def plain_tree_distribution(model: TopologyPredictor, inputs: ArrayLike,
     model.eval()
     try:
         with torch.inference_mode():
-            _, (h, c) = model.encoder(x)  # (L, B, H) each
+            _, (h, c) = model.encoder(model.encoder_inputs(x))  # (L, B, H) each
             parts = []
             tokens = torch.full((B,), model.start_index, dtype=torch.int64)
             for j in range(K):

@@ -169,12 +169,14 @@ class PrefixTreeScorer:
         return out
 
     def _inputs(self, inputs: ArrayLike) -> np.ndarray:
-        """(B, T, F) C-contiguous float32 numpy inputs, shape checked by the model."""
+        """(B, T, F) C-contiguous float32 numpy encoder inputs, shape checked by the model."""
         c = self.model.config
         if (isinstance(inputs, np.ndarray) and inputs.dtype == np.float32 and inputs.ndim == 3
                 and inputs.shape[1:] == (c.n_steps, c.n_features)):
-            return np.ascontiguousarray(inputs)
-        return np.ascontiguousarray(self.model._as_inputs(inputs).detach().cpu().numpy())
+            x = inputs
+        else:
+            x = self.model._as_inputs(inputs).detach().cpu().numpy()
+        return np.ascontiguousarray(self.model.encoder_inputs(x))
 
     # -- words ------------------------------------------------------------------------------
     def _word_codes(self, topologies: Sequence[Any]) -> np.ndarray:
@@ -243,8 +245,8 @@ class PrefixTreeScorer:
         plan = self._plans.get(pkey)
         if plan is None:
             c = self.model.config
-            plan = _TreePlan(w, B, self.model.V, self.model.K, c.n_steps, c.n_features, c.T_p,
-                             shared, self._pool)
+            plan = _TreePlan(w, B, self.model.V, self.model.K, c.encoder_steps, c.n_features,
+                             c.T_p, shared, self._pool)
             plan.generation = self._pool.generation
             for k in [k for k, p in self._plans.items() if p.generation != plan.generation]:
                 del self._plans[k]

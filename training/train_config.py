@@ -23,6 +23,7 @@ import torch
 from scn_mujoco.constants import K as K_DEFAULT
 from scn_mujoco.errors import CheckpointError, ConfigError
 
+from .features import ACTION_FEATURES
 from .model import ModelConfig
 
 #: Settings a resume may change: the stopping target only.
@@ -42,6 +43,7 @@ class TrainConfig:
         seed: seed of initialisation, shuffling and dropout, in [0, 2**63).
         hidden, layers, dropout, embedding_dim: the model's hyperparameters.
         eval_batch_size: batch size of evaluations (does not change the weights).
+        action_features: how the model reads its action steps (``ModelConfig``).
     """
 
     n: int
@@ -58,6 +60,7 @@ class TrainConfig:
     dropout: float = 0.3
     embedding_dim: int = 16
     eval_batch_size: int = 50_000
+    action_features: str = "positions"
 
     def __post_init__(self) -> None:
         def bad(name: str, want: str) -> ConfigError:
@@ -84,12 +87,15 @@ class TrainConfig:
             raise bad("dropout", "must lie in [0, 1)")
         if not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
             raise bad("seed", "must be an integer in [0, 2**63)")
+        if self.action_features not in ACTION_FEATURES:
+            raise bad("action_features", f"must be one of {', '.join(ACTION_FEATURES)}")
 
     def model_config(self) -> ModelConfig:
         """The :class:`ModelConfig` of a fresh model."""
         return ModelConfig(n=self.n, with_action=self.with_action, hidden=self.hidden,
                            layers=self.layers, dropout=self.dropout,
-                           embedding_dim=self.embedding_dim, K=K_DEFAULT)
+                           embedding_dim=self.embedding_dim, K=K_DEFAULT,
+                           action_features=self.action_features)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
