@@ -67,7 +67,7 @@ class FeatureLayout:
     T_f: int = T_F
     position_scale: float = POSITION_SCALE
     order: str = AGENT_ORDER
-    action_features: str = "positions"
+    action_features: str = ACTION_FEATURES[0]
 
     @property
     def n_features(self) -> int:
@@ -149,40 +149,39 @@ def relative_action(inputs: Any, n: int, T_p: int = T_P) -> Any:
 
     Slots 0-1 and the flag are kept; applying it twice gives the same result.
     """
-    if isinstance(inputs, np.ndarray):
-        out = inputs.copy()
-        steps = np.arange(1, inputs.shape[1] - T_p + 1, dtype=inputs.dtype)
-    else:
-        import torch
-
-        out = inputs.clone()
-        steps = torch.arange(1, inputs.shape[1] - T_p + 1, dtype=inputs.dtype,
-                             device=inputs.device)
-    last = inputs[:, T_p - 1, 2 : 2 * n]  # (B, 2(n-1)): agents 1..n-1 at T
-    velocity = last - inputs[:, T_p - 2, 2 : 2 * n]  # per step
+    out = inputs.copy() if isinstance(inputs, np.ndarray) else inputs.clone()
+    others = _extrapolate(inputs[:, : T_p], inputs.shape[1] - T_p, slice(2, 2 * n))
     own = inputs[:, T_p:, 0:2]  # (B, T_f, 2)
-    B, T_f = own.shape[0], own.shape[1]
-    extrapolated = last[:, None, :] + steps[None, :, None] * velocity[:, None, :]
     tiled = np.tile(own, (1, 1, n - 1)) if isinstance(own, np.ndarray) else own.repeat(1, 1, n - 1)
-    out[:, T_p:, 2 : 2 * n] = tiled - extrapolated
+    out[:, T_p:, 2 : 2 * n] = tiled - others
     return out
 
 
 def constant_velocity_steps(inputs: Any, T_f: int = T_F, T_p: int = T_P) -> Any:
     """Context inputs (B, T_p, 2n+1), numpy or torch, followed by T_f action steps holding the
     planning agent's constant-velocity extrapolation (slots 0-1, flag 1, other slots 0)."""
-    own = inputs[:, T_p - 1, 0:2]
-    velocity = own - inputs[:, T_p - 2, 0:2]
+    context = inputs[:, :T_p]
+    shape = (inputs.shape[0], T_f, inputs.shape[2])
     if isinstance(inputs, np.ndarray):
-        steps = np.arange(1, T_f + 1, dtype=inputs.dtype)
-        extra = np.zeros((inputs.shape[0], T_f, inputs.shape[2]), dtype=inputs.dtype)
-        cat = np.concatenate
+        extra, cat = np.zeros(shape, dtype=inputs.dtype), np.concatenate
     else:
         import torch
 
-        steps = torch.arange(1, T_f + 1, dtype=inputs.dtype, device=inputs.device)
-        extra = inputs.new_zeros((inputs.shape[0], T_f, inputs.shape[2]))
-        cat = torch.cat
-    extra[:, :, 0:2] = own[:, None, :] + steps[None, :, None] * velocity[:, None, :]
+        extra, cat = inputs.new_zeros(shape), torch.cat
+    extra[:, :, 0:2] = _extrapolate(context, T_f, slice(0, 2))
     extra[:, :, -1] = 1.0
-    return cat([inputs[:, :T_p], extra], 1)
+    return cat([context, extra], 1)
+
+
+def _extrapolate(context: Any, steps: int, slots: slice) -> Any:
+    """(B, steps, width): the feature slots of context (B, T_p, F) carried on at their last
+    step's velocity, 1..steps steps past the last context step (numpy or torch, as given)."""
+    last = context[:, -1, slots]
+    velocity = last - context[:, -2, slots]  # per step
+    if isinstance(context, np.ndarray):
+        s = np.arange(1, steps + 1, dtype=context.dtype)
+    else:
+        import torch
+
+        s = torch.arange(1, steps + 1, dtype=context.dtype, device=context.device)
+    return last[:, None, :] + s[None, :, None] * velocity[:, None, :]
