@@ -55,14 +55,8 @@ for which in explore explored; do
 done
 # The committed copy of the explore pair (what the study arm runs); made once from models_next.
 E=assets/models/explore
-mkdir -p "$E"
-for f in action:scn_n4_action context:explore_n4_context; do
-  src=$M/explore_n4_${f%%:*}; dst=$E/${f#*:}
-  [ -f "$dst.safetensors" ] || { cp "$src.safetensors" "$dst.safetensors"; cp "$src.json" "$dst.json"; }
-done
-for f in scn_n4_context scn_n3_context; do
-  for ext in safetensors json; do [ -e "$E/$f.$ext" ] || ln -s "../$f.$ext" "$E/$f.$ext"; done
-done
+source scripts/model_set.sh
+model_set "$E" "$M/explore_n4_action" "$M/explore_n4_context" explore_n4_context
 tmp=$(mktemp -d)
 pairs=""
 for which in shipped explore explored; do

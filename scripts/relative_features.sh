@@ -69,13 +69,8 @@ wait
 # The committed pair (what the study arm runs): SCN reads the relative action model; the links
 # to the shipped evaluation models keep the crowd's certainty measured as in the committed study.
 R=assets/models/relative
-for f in action:scn_n4_action context:relative_n4_context; do
-  src=$F/scn_n4_${f%%:*}; dst=$R/${f#*:}
-  [ -f "$dst.safetensors" ] || { cp "$src.safetensors" "$dst.safetensors"; cp "$src.json" "$dst.json"; }
-done
-for f in scn_n4_context scn_n3_context; do
-  for ext in safetensors json; do [ -e "$R/$f.$ext" ] || ln -s "../$f.$ext" "$R/$f.$ext"; done
-done
+source scripts/model_set.sh
+model_set "$R" "$F/scn_n4_action" "$F/scn_n4_context" relative_n4_context
 M=assets/models
 for arena in C R; do
   evaluate $R/scn_n4_action.safetensors $R/relative_n4_context.safetensors \
