@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from counterfactual_braids import branches  # noqa: E402
@@ -36,6 +35,7 @@ from scn_mujoco.constants import N_ACTIONS, T_F, T_P  # noqa: E402
 from scn_mujoco.training.checkpoint import load_checkpoint, save_checkpoint  # noqa: E402
 from scn_mujoco.training.examples import build_examples  # noqa: E402
 from scn_mujoco.training.model import TopologyPredictor, loss_mask, tokens_to_indices  # noqa: E402
+from scn_mujoco.training.train import _loss  # noqa: E402
 
 A = N_ACTIONS
 
@@ -92,10 +92,7 @@ def train(a: argparse.Namespace) -> None:
             st = torch.from_numpy(order[b : b + a.states_per_batch])
             idx = (st[:, None] * A + torch.arange(A)[None, :]).reshape(-1)
             xb, yb = x[idx], y[idx]
-            logits = model(xb, yb)
-            mask = loss_mask(yb)
-            ce = F.cross_entropy(logits.reshape(-1, model.V), yb.reshape(-1), reduction="none")
-            ce = (ce.view_as(yb) * mask).sum() / mask.sum().clamp(min=1)
+            ce, _, _ = _loss(model, xb, yb)  # the trainer's masked token cross-entropy
             loss = ce
             if a.weight > 0:
                 lp = pair_log_probs(model, xb, yb)  # [b, k, j]

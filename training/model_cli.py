@@ -24,7 +24,7 @@ TRAIN_OPTIONS: dict[str, Any] = {
     "agents": None, "dataset": None, "no_action": False, "epochs": 30, "batch_size": 10_000,
     "lr": 1e-3, "seed": 0, "max_examples": None, "val_fraction": 0.05,
     "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
-    "explored_only": False, "action_features": "positions",
+    "explored_only": False, "action_features": ACTION_FEATURES[0],
 }
 #: Options added after checkpoints were first written (those checkpoints ran with the default).
 LATER_OPTIONS = ("explored_only", "action_features")

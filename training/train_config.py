@@ -60,7 +60,7 @@ class TrainConfig:
     dropout: float = 0.3
     embedding_dim: int = 16
     eval_batch_size: int = 50_000
-    action_features: str = "positions"
+    action_features: str = ACTION_FEATURES[0]
 
     def __post_init__(self) -> None:
         def bad(name: str, want: str) -> ConfigError:
