@@ -96,6 +96,7 @@ class BackendSpec:
             import_ray(local=self.ray_address is None)
             if self.ray_address is not None:
                 check_reachable(self.ray_address)
+                probe_ray(self.ray_address)
 
     def resolved_workers(self) -> int:
         """``workers``, or the number of CPU cores when None."""
@@ -187,6 +188,42 @@ def check_reachable(address: str, timeout: float = 10.0) -> None:
     except OSError as exc:
         raise BackendError(f"cannot reach Ray at {address} ({exc.strerror or exc}); start it "
                            "with `ray start --head` or check --ray-address") from None
+
+
+#: Seconds :func:`probe_ray` waits for a cluster to answer (joining a healthy one takes a few).
+RAY_PROBE_TIMEOUT_S = 45.0
+
+_PROBE = ("import sys, logging, ray\n"
+          "ray.init(address=sys.argv[1], include_dashboard=False, log_to_driver=False,"
+          " logging_level=logging.ERROR)\n"
+          "ray.shutdown()\n")
+
+
+def probe_ray(address: str, timeout: float | None = None) -> None:
+    """Join the cluster at ``address`` once in a child process, and leave; raise unless it worked.
+
+    An address where something other than Ray listens makes ``ray.init`` retry for many
+    minutes (ignoring SIGTERM) and print a log line per retry; the child is killed after
+    ``timeout`` [s] (default :data:`RAY_PROBE_TIMEOUT_S`) and its output is reduced to the
+    exception's one line. Run before any output exists, so a bad address writes nothing.
+
+    Raises:
+        BackendError: no Ray cluster answered at ``address``.
+    """
+    import subprocess
+
+    timeout = RAY_PROBE_TIMEOUT_S if timeout is None else timeout
+    try:
+        proc = subprocess.run([sys.executable, "-c", _PROBE, address], capture_output=True,
+                              text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise BackendError(f"no Ray cluster answered at {address} within {timeout:.0f} s (is "
+                           "it a Ray head's GCS port? start one with `ray start --head`)") from None
+    if proc.returncode != 0:
+        lines = [ln.strip() for ln in proc.stderr.splitlines()
+                 if re.match(r"\w+(\.\w+)*(Error|Exception)\b", ln.strip())]
+        why = lines[-1] if lines else f"exit status {proc.returncode}"
+        raise BackendError(f"cannot join Ray at {address}: {why}")
 
 
 def import_ray(*, local: bool) -> Any:

@@ -148,6 +148,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:
         print(f"scn-mujoco: error: {one_line(problem)}", file=sys.stderr)
         return 2
+    for arg in argv:
+        if "\x00" in arg:  # (no shell can pass one; main() called from Python can)
+            print(f"scn-mujoco: error: argument {arg!r} contains a NUL character",
+                  file=sys.stderr)
+            return 2
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

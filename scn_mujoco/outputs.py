@@ -38,6 +38,10 @@ class RunOutputs:
     @staticmethod
     def of(out: str | Path, video: str | Path | None = None, rerun: str | Path | None = None,
            overwrite: bool = False, out_option: str = "--out") -> RunOutputs:
+        """From the options as given (None: not asked for; an empty string is refused)."""
+        for option, value in ((out_option, out), ("--video", video), ("--rerun", rerun)):
+            if isinstance(value, str) and not value.strip():
+                raise ConfigError(f"{option} must not be empty")
         return RunOutputs(Path(out), Path(video) if video else None,
                           Path(rerun) if rerun else None, overwrite, out_option)
 

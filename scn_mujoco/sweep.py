@@ -48,7 +48,7 @@ import re
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from scn_mujoco.errors import ConfigError
@@ -209,6 +209,10 @@ def _dataset(i: int, entry: Any) -> DatasetEntry:
             raise ConfigError(f"{where}.{key}: missing (required: {', '.join(DATASET_REQUIRED)})")
     if not entry["out"].strip():
         raise ConfigError(f"{where}.out: empty path")
+    rel = PurePosixPath(entry["out"].replace("\\", "/"))
+    if rel.is_absolute() or ".." in rel.parts:  # the sweep writes under its --out only
+        raise ConfigError(f"{where}.out: {entry['out']!r} must be a path inside the sweep's "
+                          "--out (relative, without '..')")
     for key in ("agents", "experiments", "chunk_size"):
         if key in entry and entry[key] < 1:
             raise ConfigError(f"{where}.{key}: must be positive, got {entry[key]}")

@@ -224,6 +224,14 @@ def _check_writable_folder(folder: Path, path: str | Path, option: str) -> None:
         raise ConfigError(f"{option} {path}: no permission to write in {anc}")
 
 
+def _check_text(path: str | Path, option: str) -> None:
+    """ConfigError for an empty path or one the operating system cannot name (a NUL byte)."""
+    if str(path) == "":
+        raise ConfigError(f"{option} must not be empty")
+    if "\x00" in str(path):
+        raise ConfigError(f"{option} {str(path)!r} contains a NUL character")
+
+
 def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     """Check that ``path`` can become (or already is) an output folder; creates nothing.
 
@@ -231,8 +239,7 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     existing ancestor) that is read-only or not writable by this user.
     """
     p = Path(path)
-    if str(path) == "":
-        raise ConfigError(f"{option} must not be empty")
+    _check_text(path, option)
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{option} {path} is an existing file, not a folder")
     _check_writable_folder(p, path, option)
@@ -245,8 +252,7 @@ def check_output_file(path: str | Path, option: str, *, suffixes: tuple[str, ...
     Refused: an empty path, an existing folder, a wrong suffix (when ``suffixes`` is given),
     an existing read-only file, and every case of :func:`check_output_dir` for its folder.
     """
-    if str(path) == "":
-        raise ConfigError(f"{option} must not be empty")
+    _check_text(path, option)
     p = Path(path)
     if p.is_dir() or str(path).endswith(os.sep):
         raise ConfigError(f"{option} {path} is a folder, not a file")
@@ -268,3 +274,21 @@ def check_distinct_outputs(paths: dict[str, str | Path | None]) -> None:
         if key in seen:
             raise ConfigError(f"{option} and {seen[key]} name the same file {path}")
         seen[key] = option
+
+
+#: Largest video side [px] the CLI accepts.
+MAX_VIDEO_SIDE = 4096
+
+
+def parse_size(text: str, option: str = "--size") -> tuple[int, int]:
+    """``WxH`` as (width, height): each 16..4096 and even (H.264's 4:2:0 sampling)."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"{option} must look like 640x480, got {text!r}") from None
+    if not (16 <= w <= MAX_VIDEO_SIDE and 16 <= h <= MAX_VIDEO_SIDE):
+        raise ConfigError(f"{option} must be 16..{MAX_VIDEO_SIDE} pixels each way, got {text}")
+    if w % 2 or h % 2:
+        raise ConfigError(f"{option} must be even each way (H.264 stores colour at half "
+                          f"resolution), got {text}")
+    return w, h

@@ -259,6 +259,31 @@ def test_unreachable_ray_address_is_one_line_exit_2(tmp_path: Path,
     assert not out.exists() and not partial_path(out).exists()
 
 
+@needs_ray
+def test_silent_server_at_ray_address_is_one_line_exit_2_and_writes_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch):
+    """Something that accepts TCP but is not Ray: ray.init would retry for many minutes."""
+    import socket
+
+    import scn_mujoco.backend as backend
+
+    monkeypatch.setattr(backend, "RAY_PROBE_TIMEOUT_S", 8.0)
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(8)  # accepts connections (the kernel's backlog) and never answers
+        port = server.getsockname()[1]
+        out = tmp_path / "study"
+        started = time.monotonic()
+        code = main(["evaluate", "--agents", "3", "--scenarios", "1", "--workers", "1",
+                     "--max-steps", "5", "--quiet", "--out", str(out), "--backend", "ray",
+                     "--ray-address", f"127.0.0.1:{port}"])
+        took = time.monotonic() - started
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"no Ray cluster answered at 127.0.0.1:{port} within 8 s" in err
+    assert not out.exists() and took < 60
+
+
 def test_ray_missing_is_one_line_exit_2(tmp_path: Path):
     out = tmp_path / "x.h5"
     code = ("import sys; sys.modules['ray'] = None\n"

@@ -271,6 +271,51 @@ def test_bad_video_or_rerun_path_fails_before_out_is_created(option: str, tmp_pa
     refused([*RUN, option, "/proc/x.out", "--out", "o"], tmp_path, match=option)
 
 
+@pytest.mark.parametrize("args, match", [
+    (["--out", ""], "--out must not be empty"),
+    (["--out", "o", "--video", ""], "--video must not be empty"),
+    (["--out", "o", "--rerun", " "], "--rerun must not be empty"),
+    (["--out", "o", "--fps", "10"], "--fps shape the video"),
+    (["--out", "o", "--size", "320x240", "--camera", "top"], "--camera, --size shape the video"),
+    (["--out", "o", "--video", "v.mp4", "--size", "321x241"], "even"),
+    (["--out", "o", "--video", "v.mp4", "--size", "2x2"], "16..4096"),
+], ids=["empty-out", "empty-video", "blank-rerun", "fps-no-video", "size-no-video", "odd-size",
+        "tiny-size"])
+def test_empty_paths_and_video_options_without_a_video(args: list[str], match: str,
+                                                        tmp_path: Path) -> None:
+    refused([*RUN, *args], tmp_path, match=match, isolated=False)
+
+
+def test_empty_demo_out_is_refused(tmp_path: Path) -> None:
+    refused(["demo", "--out", ""], tmp_path, match="--out must not be empty", isolated=False)
+
+
+@pytest.mark.parametrize("side", [".json", ".optim.safetensors"])
+def test_train_never_replaces_a_checkpoints_side_file(side: str, small_dataset: Path,
+                                                      tmp_path: Path) -> None:
+    (tmp_path / f"m{side}").write_text("precious")
+    refused(["train", "--agents", "3", "--dataset", str(small_dataset), "--out", "m.safetensors",
+             "--epochs", "1"], tmp_path, match=f"m{side} exists", isolated=False)
+
+
+def test_train_refuses_a_dataset_given_twice_and_a_huge_hidden_size(small_dataset: Path,
+                                                                    tmp_path: Path) -> None:
+    base = ["train", "--agents", "3", "--out", "m.safetensors"]
+    refused([*base, "--dataset", str(small_dataset), "--dataset",
+             str(small_dataset.parent / "." / small_dataset.name)], tmp_path,
+            match="given twice", isolated=False)
+    refused([*base, "--dataset", str(small_dataset), "--hidden", "10000000"], tmp_path,
+            match="--hidden must be at most 4,096", isolated=False)
+
+
+def test_a_file_that_is_not_a_checkpoint_is_named_as_given(small_dataset: Path,
+                                                           tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("hello")
+    line = refused(["model", "evaluate", "--agents", "3", "--dataset", str(small_dataset),
+                    "--checkpoint", "notes.txt"], tmp_path, isolated=False)
+    assert "notes.txt is not a checkpoint" in line and "notes.txt.safetensors" not in line
+
+
 def test_second_run_into_a_run_folder_needs_overwrite(tmp_path: Path) -> None:
     first = cli([*RUN, "--out", "o"], tmp_path)
     assert first.returncode == 0, first.stderr
@@ -422,6 +467,16 @@ def test_internal_errors_are_one_line_with_a_debug_hint() -> None:
     assert code == 1 and "\n" not in line and "--debug" in line and "KeyError" in line
     line, code = describe_error(PermissionError(13, "Permission denied", "/x/y"))
     assert (line, code) == ("scn-mujoco: error: /x/y: Permission denied", 2)
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "--max-steps", "2", "--out", "a\x00b"],
+    ["model", "evaluate", "--agents", "3", "--dataset", "a\x00b"],
+    ["sweep", "a\x00b", "--dry-run"],
+])
+def test_a_nul_character_in_an_argument_is_refused(argv: list[str], tmp_path: Path) -> None:
+    """Python callers of main() can pass one (a shell cannot); os calls raise ValueError."""
+    refused(argv, tmp_path, match="contains a NUL character", isolated=False)
 
 
 def test_debug_prints_the_traceback(tmp_path: Path) -> None:

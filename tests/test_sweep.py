@@ -190,6 +190,10 @@ MALFORMED = [
      "datasets[0].arena: unknown arena"),
     ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = \"4\"\nout = \"a.h5\"\n",
      "datasets[0].experiments: expected int"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"../a.h5\"\n",
+     "datasets[0].out: '../a.h5' must be a path inside the sweep's --out"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"/tmp/a.h5\"\n",
+     "datasets[0].out: '/tmp/a.h5' must be a path inside"),
     ("[study]\nagents = 2\n", "--agents values must be at least 3"),
     ("", "grid: the suite declares no cells and no datasets"),
 ]

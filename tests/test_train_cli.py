@@ -176,8 +176,8 @@ def test_explored_only_trains_on_the_counterfactual_windows(tiny: Path, tmp_path
 
 def test_relative_action_features_are_recorded_and_read_back(tiny: Path, tmp_path: Path,
                                                              capsys: pytest.CaptureFixture):
-    from scn_mujoco.training.checkpoint import load_checkpoint
     from scn_mujoco.topology import topologies
+    from scn_mujoco.training.checkpoint import load_checkpoint
     from scn_mujoco.training.features import relative_action
 
     out = tmp_path / "r.safetensors"

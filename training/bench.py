@@ -164,8 +164,9 @@ def _handle(args: Any) -> int:
         if not 1 <= v <= top or (name == "--agents" and v < 2):
             raise ConfigError(f"{name} must lie in [{2 if name == '--agents' else 1}, {top}], "
                               f"got {v}")
-    if any(not 1 <= b <= 1_000_000 for b in batches):
-        raise ConfigError(f"--batch must lie in [1, 1,000,000], got {batches}")
+    for b in batches:
+        if not 1 <= b <= 1_000_000:
+            raise ConfigError(f"--batch must lie in [1, 1,000,000], got {b}")
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"--threads must be positive, got {args.threads}")
     r = bench_train(args.agents, batches, args.repeats, args.examples, args.hidden, args.threads)

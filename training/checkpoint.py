@@ -226,6 +226,10 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     weights, sidecar, _ = checkpoint_paths(path)
     if not weights.is_file():
+        given = Path(path)
+        if given != weights and given.exists():  # e.g. a text file or a folder
+            raise CheckpointError(f"{given} is not a checkpoint (one is NAME.safetensors with "
+                                  "NAME.json beside it)")
         raise CheckpointError(f"checkpoint {weights} does not exist")
     if not sidecar.is_file():
         raise CheckpointError(f"checkpoint {weights} has no metadata file {sidecar.name} beside it")
@@ -280,7 +284,7 @@ def load_checkpoint(
         CheckpointError: missing/corrupt/tampered file, mismatched n or action, missing tensors.
     """
     weights, _, _ = checkpoint_paths(path)
-    meta = read_metadata(weights)
+    meta = read_metadata(path)
     n, with_action = int(meta["n"]), bool(meta["with_action"])
     if expect_n is not None and n != expect_n:
         raise CheckpointError(

@@ -357,7 +357,8 @@ def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -
     for key in IDENTITY_ATTRS:
         have = f.attrs.get(key, IDENTITY_DEFAULTS.get(key))
         have = have.decode() if isinstance(have, bytes) else have
-        if have is None or (have.item() if isinstance(have, np.generic) else have) != want[key]:
+        have = have.item() if isinstance(have, np.generic) else have
+        if have is None or have != want[key]:
             diff.append(f"{key} {have!r} (asked: {want[key]!r})")
     if diff:
         raise DatasetError(f"{path} was made with other settings, refusing to resume it: "

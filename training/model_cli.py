@@ -26,6 +26,9 @@ TRAIN_OPTIONS: dict[str, Any] = {
     "max_val_examples": 100_000, "stride": 1, "windows": "inside", "hidden": 80,
     "explored_only": False, "action_features": ACTION_FEATURES[0],
 }
+#: Largest --hidden (the paper uses 80; 4,096 already means ~2 GB of LSTM weights and optimizer
+#: state), checked before any data is loaded.
+MAX_HIDDEN = 4096
 #: Options added after checkpoints were first written (those checkpoints ran with the default).
 LATER_OPTIONS = ("explored_only", "action_features")
 
@@ -116,6 +119,16 @@ def _check_agents(n: int) -> None:
         raise ConfigError(f"--agents must be at least 2 (a braid needs two strands), got {n}")
 
 
+def _check_distinct(paths: list[str]) -> None:
+    """ConfigError when one file is given twice as --dataset (its windows would count twice)."""
+    seen: dict[str, str] = {}
+    for p in paths:
+        key = os.path.realpath(p)
+        if key in seen:
+            raise ConfigError(f"--dataset {p} is given twice (as {seen[key]}); each file once")
+        seen[key] = p
+
+
 def _open(paths: list[str], n: int):
     from scn_mujoco.training.dataset import open_dataset
 
@@ -137,6 +150,8 @@ def _check_train_options(o: dict[str, Any]) -> None:
 
     for name in ("epochs", "batch_size", "max_examples", "max_val_examples", "stride", "hidden"):
         positive(name, "--" + name.replace("_", "-"))
+    if o["hidden"] is not None and o["hidden"] > MAX_HIDDEN:
+        raise ConfigError(f"--hidden must be at most {MAX_HIDDEN:,}, got {o['hidden']}")
     if o["batch_size"] is not None and o["batch_size"] > 10_000_000:
         raise ConfigError(f"--batch-size must be at most 10,000,000, got {o['batch_size']}")
     if o["lr"] is not None and not (math.isfinite(o["lr"]) and o["lr"] > 0):
@@ -154,6 +169,7 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """The run's options: from the checkpoint on --resume (explicit ones must agree)."""
     given = {k: getattr(args, k) for k in TRAIN_OPTIONS}
     if given["dataset"]:
+        _check_distinct(given["dataset"])
         given["dataset"] = [str(Path(p).resolve()) for p in given["dataset"]]
     _check_train_options(given)
     if not args.resume:
@@ -205,6 +221,13 @@ def handle_train(args: argparse.Namespace) -> int:
     check_output_file(out, "--out")
     if out.exists() and not args.resume:
         raise ConfigError(f"{out} exists; pass --resume to continue it or choose another --out")
+    if not args.resume:  # a new checkpoint also writes NAME.json and NAME.optim.safetensors
+        from scn_mujoco.training.checkpoint import checkpoint_paths
+
+        for side in checkpoint_paths(out)[1:]:
+            if side.exists() or side.is_symlink():
+                raise ConfigError(f"{side} exists and a new checkpoint at {out} would replace "
+                                  "it; move it away or choose another --out")
     if args.resume and not out.exists():
         raise ConfigError(f"--resume: no checkpoint at {out}")
     if args.max_steps is not None and args.max_steps < 1:
@@ -298,6 +321,7 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
+    _check_distinct(args.dataset)
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):

@@ -50,7 +50,7 @@ from scn_mujoco.policies import make_policies
 from scn_mujoco.robots import load_robot
 from scn_mujoco.scenarios import scenario_from_seed
 from scn_mujoco.trajectory import Trajectory
-from scn_mujoco.validation import check_count, check_output_file, check_seed
+from scn_mujoco.validation import check_count, check_output_file, check_seed, parse_size
 from scn_mujoco.video import DEFAULT_CRF, DEFAULT_PRESET, X264_PARAMS
 from scn_mujoco.world import World
 
@@ -58,7 +58,6 @@ from scn_mujoco.world import World
 MAX_FRAMES = 100_000
 MAX_REPEATS = 100
 MAX_STEPS = 3000
-MAX_SIDE = 4096
 
 
 def add_parser(bsub: argparse._SubParsersAction) -> None:
@@ -127,16 +126,6 @@ def _timed(render, times: np.ndarray) -> tuple[float, float]:  # noqa: ANN001
     return time.perf_counter() - t0, _cpu_s() - c0
 
 
-def _parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"--size must look like 640x480, got {text!r}") from None
-    if not (16 <= w <= MAX_SIDE and 16 <= h <= MAX_SIDE):
-        raise ConfigError(f"--size must be 16..{MAX_SIDE} pixels each way, got {text}")
-    return w, h
-
-
 def bench_render(args: argparse.Namespace) -> int:
     from scn_mujoco.render import Replay, check_gl, frame_times, write_video
 
@@ -147,7 +136,7 @@ def bench_render(args: argparse.Namespace) -> int:
     check_count(args.frames, "--frames", high=MAX_FRAMES)
     check_count(args.block, "--block", high=MAX_FRAMES)
     check_count(args.repeats, "--repeats", low=MIN_REPEATS, high=MAX_REPEATS)
-    width, height = _parse_size(args.size)
+    width, height = parse_size(args.size)
     if args.json:
         check_output_file(args.json, "--json")
     platform = check_gl()

@@ -9,13 +9,12 @@ DIR/video.mp4, DIR/run.rrd, DIR/metrics.json and DIR/trajectory.npz.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from scn_mujoco.commands.run import execute_episode, video_options
 from scn_mujoco.config import DEMO_POLICIES, RunConfig, demo_config, policies_from_text
 from scn_mujoco.episode import build_episode
 from scn_mujoco.outputs import RunOutputs
-from scn_mujoco.validation import positive_int, seed
+from scn_mujoco.validation import check_output_dir, positive_int, seed
 
 DEMO_POLICY = ",".join(DEMO_POLICIES)
 DEMO_OUT = "scn-demo"
@@ -48,7 +47,7 @@ def config(args: argparse.Namespace) -> RunConfig:
 
 
 def handle(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    out = check_output_dir(args.out)  # (an empty --out is refused, not taken as ".")
     outputs = RunOutputs.of(out, out / "video.mp4", out / "run.rrd", overwrite=args.overwrite)
     outputs.check()
     video = video_options(args.size, args.fps, "top")

@@ -20,7 +20,9 @@ from scn_mujoco.scenarios import MIN_SEPARATION, capacity
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.validation import (
     check_fps,
+    check_output_dir,
     check_steps,
+    parse_size,
     positive_int,
     seed,
 )
@@ -47,11 +49,13 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -
                    help="what arrived robots do: leave the scene (default) or stay as parked"
                         " obstacles (colliding and repelling, braking to rest)")
     p.add_argument("--video", default=None, help="write an mp4 of the run to this path")
-    p.add_argument("--camera", default="top", choices=("top", "perspective"))
+    p.add_argument("--camera", default=None, choices=("top", "perspective"),
+                   help="video camera (default top)")
     p.add_argument("--fps", type=positive_int, default=None,
                    help="video frames per second (default 25, at most 120; playback is real"
                         " time, positions interpolated between the 0.2 s control steps)")
-    p.add_argument("--size", default="640x480", help="video size WxH (default 640x480)")
+    p.add_argument("--size", default=None, help="video size WxH, each 16..4096 and even"
+                   " (default 640x480)")
     p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) to this path")
 
 
@@ -92,6 +96,10 @@ def run_config(args: argparse.Namespace) -> RunConfig:
 def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
     """Validate everything and build the episode and video options (writes nothing)."""
     config = run_config(args)
+    if not args.video:
+        given = [f"--{k}" for k in ("camera", "fps", "size") if getattr(args, k) is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)} shape the video: add --video PATH.mp4")
     video = _video_options(args) if args.video else None
     episode = build_episode(config)
     for robot in {r.path: r for r in episode.world.robots}.values():
@@ -101,12 +109,7 @@ def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
 
 def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
     """Validated video options (``--size WxH``, ``--fps``, ``--camera``); checks the GL platform."""
-    try:
-        w, h = (int(v) for v in size.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"--size must look like 640x480, got {size!r}") from None
-    if w <= 0 or h <= 0 or w > 4096 or h > 4096:
-        raise ConfigError(f"--size out of range: {size}")
+    w, h = parse_size(size)
     if fps is not None and fps <= 0:
         raise ConfigError(f"--fps must be positive, got {fps}")
     check_fps(fps)
@@ -117,7 +120,7 @@ def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
 
 
 def _video_options(args: argparse.Namespace) -> dict:
-    return video_options(args.size, args.fps, args.camera)
+    return video_options(args.size or "640x480", args.fps, args.camera or "top")
 
 
 def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tuple[Trajectory, dict]:
@@ -182,5 +185,5 @@ def _summary(traj: Trajectory, metrics: dict, wall: float, out: Path, extra: lis
 
 
 def handle(args: argparse.Namespace) -> int:
-    execute(args, Path(args.out))
+    execute(args, check_output_dir(args.out))  # (an empty --out is refused, not taken as ".")
     return 0

@@ -276,7 +276,8 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
             raise ConfigError(f"{cfg_path} is not a study configuration; use another --out")
         diff = [k for k in IDENTITY_KEYS if old.get(k) != record.get(k)]
         if diff:
-            shown = ", ".join(f"{k} {old.get(k)!r} != {record.get(k)!r}" for k in diff)
+            shown = ", ".join(f"{k} {_brief(old.get(k))} there, {_brief(record.get(k))} now"
+                              for k in diff)
             raise ConfigError(
                 f"{out} holds a study made with other arguments ({shown}); use another --out"
                 " or the same arguments to resume"
@@ -288,3 +289,13 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(cfg_path, record)
     return False
+
+
+def _brief(value: object) -> str:
+    """A recorded setting as the user wrote it: planners by their names, lists comma-joined."""
+    if isinstance(value, list) and all(isinstance(v, dict) and "name" in v for v in value):
+        return ",".join(f"{v['name']}" + (f" (lambda {v['lam']})" if v.get("lam") is not None
+                                          else "") for v in value)
+    if isinstance(value, list):
+        return ",".join(map(str, value))
+    return repr(value)
