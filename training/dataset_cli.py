@@ -41,7 +41,9 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
     g.add_argument("--out", required=True, type=Path, help="output HDF5 file")
     g.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: cores)")
-    g.add_argument("--resume", action="store_true", help="finish PATH.partial of an earlier run")
+    g.add_argument("--resume", action="store_true",
+                   help="finish PATH.partial of an earlier run (without one: a new run, so one "
+                        "command both starts and resumes)")
     g.add_argument("--robot", default="disc", help="robot name or MJCF path (default disc)")
     g.add_argument("--explore", type=probability, default=0.0, metavar="P",
                    help="probability per control step and agent of executing one of the SCN "
