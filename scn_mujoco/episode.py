@@ -18,8 +18,8 @@ from scn_mujoco.arenas import Arena, make_arena
 from scn_mujoco.config import RunConfig
 from scn_mujoco.controllers.base import Command, Observation, Policy
 from scn_mujoco.policies import agent_colours, make_policies, parse_policies, policy_role
-from scn_mujoco.robots import RobotSpec, load_robot
-from scn_mujoco.scenarios import Scenario, scenario_from_seed
+from scn_mujoco.robots import RobotSpec, check_fits, load_robot
+from scn_mujoco.scenarios import MIN_SEPARATION, Scenario, scenario_from_seed
 from scn_mujoco.sim import Simulator, StepResult, world_for
 from scn_mujoco.trajectory import Trajectory
 from scn_mujoco.world import World
@@ -170,6 +170,8 @@ def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
         raise ConfigError(f"a scenario of {scenario.n_agents} agents given for a config of"
                           f" {config.n_agents}")
     robots = resolve_robots(config, names)
+    for robot in {r.path: r for r in robots}.values():  # copies must start apart and pass
+        check_fits(robot, arena, MIN_SEPARATION)
     colours = agent_colours(names)
     if reuse_world:
         world = world_for(scenario, robots, colours=colours, dt=config.dt,

@@ -25,6 +25,9 @@ Distances between agents are centre to centre. Definitions:
   would touch if both kept their current velocities (0 while touching); NaN when the agent was
   never on a collision course.
 * ``jerk``: mean squared jerk magnitude from the third finite difference of positions [m^2/s^6].
+
+Per episode (:func:`episode_metrics`), ``min_pairwise_distance`` is the least ``min_distance``:
+the closest approach of two agents while both are in the scene [m] (null for one agent).
 """
 
 from __future__ import annotations
@@ -208,13 +211,11 @@ def episode_metrics(traj: Trajectory, *, arrival: str | None = None) -> dict[str
     per = agent_metrics(traj, arrival=arrival)
     rr = traj.robot_robot_contacts()
     wall = traj.robot_wall_contacts()
-    p = traj.positions
     n = traj.n_agents
-    if n > 1:
-        d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
-        min_pair = float(np.where(np.eye(n, dtype=bool), np.inf, d).min())
-    else:
-        min_pair = float("nan")
+    # the closest approach of two agents in the scene (per_agent min_distance, least of all):
+    # an agent that has left it (``leave``) no longer collides and is not counted
+    near = per["min_distance"]
+    min_pair = float(np.nanmin(near)) if np.isfinite(near).any() else float("nan")
     return _jsonable(
         {
             "arena": traj.arena,

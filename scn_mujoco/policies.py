@@ -67,7 +67,8 @@ def register(spec: PolicySpec, *, replace: bool = False) -> PolicySpec:
     if not isinstance(spec, PolicySpec):
         raise ConfigError(f"register() needs a PolicySpec, got {type(spec).__name__}")
     if not replace and (spec.name in BUILTINS or spec.name in _REGISTERED):
-        raise ConfigError(f"a policy named {spec.name!r} exists already")
+        raise ConfigError(f"a policy named {spec.name!r} exists already (register(spec, "
+                          "replace=True) replaces a registered one)")
     _REGISTERED[spec.name] = spec
     _RESOLVED.pop(spec.name, None)
     return spec

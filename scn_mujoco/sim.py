@@ -222,22 +222,24 @@ class Simulator:
     def observation(self) -> Observation:
         """What the policies see at the current step (the scene, world frame)."""
         if not self._started:
-            raise ConfigError("reset() the simulator before observing or stepping it")
+            raise ConfigError("call reset() before observing or stepping (Episode or Simulator)")
         if self._obs is None or self._obs.step != self.k:
             w, rec, k = self.world, self.recorder, self.k
             arrived = rec.arrived
+            # read-only views: a policy's in-place slip (``g = obs.goals[a]; g -= ...``) would
+            # otherwise move the simulator's goals or rewrite the recorded trajectory
             self._obs = Observation(
                 step=k,
                 dt=w.dt,
-                positions=rec.positions[k],
-                velocities=rec.velocities[k],
-                starts=w.starts,
-                goals=w.goals,
-                history=rec.positions[: k + 1],
-                arrived=arrived,
-                masses=w.masses,
-                radii=w.footprint_radii,
-                left_scene=self._left_scene(),
+                positions=_read_only(rec.positions[k]),
+                velocities=_read_only(rec.velocities[k]),
+                starts=_read_only(w.starts),
+                goals=_read_only(w.goals),
+                history=_read_only(rec.positions[: k + 1]),
+                arrived=_read_only(arrived),
+                masses=_read_only(w.masses),
+                radii=_read_only(w.footprint_radii),
+                left_scene=_read_only(self._left_scene()),
             )
         return self._obs
 
@@ -333,6 +335,11 @@ class Simulator:
     def _act_with_overrides(self, obs: Observation, overrides: Mapping[int, Command]) -> None:
         """Ask the policies for the agents without an override, then apply the overrides."""
         arrived = self.recorder.arrived
+        n = len(arrived)
+        for a in overrides:
+            if isinstance(a, bool) or not isinstance(a, int | np.integer) or not 0 <= a < n:
+                raise ConfigError(f"override for agent {a!r}: agents are the integers 0.."
+                                  f"{n - 1}")
         external = np.array(sorted(int(a) for a in overrides), dtype=int)
         for policy, agents in self.groups:
             active = agents[~arrived[agents]]
@@ -367,9 +374,9 @@ class Simulator:
     def _apply(self, name: str, cmd: object, agents: np.ndarray) -> None:
         w = self.world
         if isinstance(cmd, PlanarForce):
-            self.driver.apply_forces(agents, np.asarray(cmd.force, float), w.dt)
+            self.driver.apply_forces(agents, _checked(name, cmd, agents), w.dt)
         elif isinstance(cmd, PlanarVelocity):
-            vel = np.asarray(cmd.velocity, float)
+            vel = _checked(name, cmd, agents)
             q = w.data.qpos[w.index.qpos[agents]]
             targets = np.stack(
                 [self._velocity_controller(a).joint_velocities(q[j], vel[j], w.dt)
@@ -401,6 +408,34 @@ class Simulator:
         while not (self.done or self.truncated):
             self.step()
         return self.trajectory()
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A view of ``a`` that cannot be written through (``a`` itself stays writable)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def _checked(name: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
+    """A policy's command as a float array of shape (m, 3) or (m, 2), finite; ConfigError
+    naming the policy otherwise (a plug-in's mistake is not an error of the simulator)."""
+    velocity = isinstance(cmd, PlanarVelocity)
+    raw = cmd.velocity if velocity else cmd.force
+    what, width = ("PlanarVelocity", 3) if velocity else ("PlanarForce", 2)
+    try:
+        arr = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"policy {name!r} returned a {what} that is not numbers: "
+                          f"{raw!r:.80}") from None
+    m = len(agents)
+    if arr.shape != (m, width) and not (m == 1 and arr.shape == (width,)):
+        raise ConfigError(f"policy {name!r} returned a {what} of shape {arr.shape} for {m} "
+                          f"agent{'s' if m != 1 else ''}; expected ({m}, {width})")
+    if not np.isfinite(arr).all():
+        raise ConfigError(f"policy {name!r} returned a {what} with NaN or infinite values for "
+                          f"agents {agents.tolist()}")
+    return arr.reshape(m, width)
 
 
 def _one_agent(cmd: Command) -> Command:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from scn_mujoco.config import RunConfig, default_config, demo_config
-from scn_mujoco.controllers.base import PlanarVelocity
+from scn_mujoco.controllers.base import PlanarForce, PlanarVelocity
 from scn_mujoco.episode import build_episode, make_scenario, run_episode
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.trajectory import Trajectory
@@ -148,3 +148,83 @@ def test_reset_with_a_seed_equals_a_fresh_build() -> None:
     assert np.array_equal(again.positions, fresh.positions)
     assert not np.array_equal(again.positions[0], first.positions[0])
     assert np.array_equal(world.model.geom("goal0").pos[:2], fresh.goals[0])
+
+
+class _Returns:
+    """A policy that returns whatever it is given (a plug-in's mistakes)."""
+
+    name = "returns"
+
+    def __init__(self, cmd: object) -> None:
+        self.cmd = cmd
+
+    def act(self, obs, agents):
+        return self.cmd
+
+
+@pytest.mark.parametrize("cmd, match", [
+    (PlanarVelocity(np.zeros(3)), None),  # one agent: (3,) is taken as (1, 3)
+    (PlanarVelocity(np.zeros((2, 3))), r"shape \(2, 3\) for 1 agent; expected \(1, 3\)"),
+    (PlanarVelocity(np.zeros((1, 2))), r"shape \(1, 2\)"),
+    (PlanarVelocity(np.full((1, 3), np.nan)), "NaN or infinite values for agents \\[0\\]"),
+    (PlanarVelocity(np.array([["a", "b", "c"]])), "not numbers"),
+    (PlanarForce(np.zeros((1, 3))), r"PlanarForce of shape \(1, 3\)"),
+    (PlanarForce(np.array([0.0, np.inf])), "NaN or infinite"),
+])
+def test_a_policys_command_is_checked_and_the_error_names_it(cmd: object, match: str | None,
+                                                             monkeypatch) -> None:
+    from scn_mujoco import policies
+
+    for table in ("_REGISTERED", "_RESOLVED"):  # the registration ends with the test
+        monkeypatch.setattr(policies, table, dict(getattr(policies, table)))
+    policies.register(policies.PolicySpec("returns", lambda s, a, r, o: _Returns(cmd)))
+    ep = build_episode(RunConfig(n_agents=2, policies=("returns", "sf"), seed=1, max_steps=5))
+    ep.reset()
+    if match is None:
+        ep.step()
+        assert ep.step_index == 1
+    else:
+        with pytest.raises(ConfigError, match="policy 'returns' returned a .*" + match):
+            ep.step()
+
+
+def test_observation_arrays_are_read_only_views() -> None:
+    ep = build_episode(RunConfig(n_agents=3, seed=2, max_steps=10))
+    ep.reset()
+    ep.step()
+    obs = ep.observation()
+    goals = ep.world.goals.copy()
+    for field in ("positions", "velocities", "starts", "goals", "history", "arrived", "masses",
+                  "radii", "left_scene"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(obs, field)[...] = 0
+    g = obs.goals[0]
+    with pytest.raises(ValueError, match="read-only"):
+        g -= obs.positions[0]
+    np.testing.assert_array_equal(ep.world.goals, goals)
+    # the views follow the state: the next step's observation shows the new positions
+    ep.step()
+    assert not np.array_equal(ep.observation().positions, obs.positions)
+
+
+@pytest.mark.parametrize("key", [7, -1, "0", 1.0, True])
+def test_override_for_an_agent_that_does_not_exist_is_refused(key: object) -> None:
+    ep = build_episode(RunConfig(n_agents=4, seed=1, max_steps=5))
+    ep.reset()
+    with pytest.raises(ConfigError, match="agents are the integers 0..3"):
+        ep.step({key: PlanarVelocity(np.zeros(3))})
+
+
+def test_a_robot_too_big_for_the_arena_is_refused_by_the_python_api(tmp_path) -> None:
+    from scn_mujoco.errors import RobotContractError
+
+    big = tmp_path / "big.xml"
+    big.write_text('<mujoco model="big"><worldbody><body name="base" pos="0 0 0.15">'
+                   '<joint name="jx" type="slide" axis="1 0 0"/>'
+                   '<joint name="jy" type="slide" axis="0 1 0"/>'
+                   '<joint name="jz" type="hinge" axis="0 0 1"/>'
+                   '<geom name="foot" type="cylinder" size="0.7 0.1" mass="20"/></body>'
+                   '</worldbody><actuator><motor joint="jx" gear="1" ctrlrange="-2000 2000"/>'
+                   '<motor joint="jy" gear="1" ctrlrange="-2000 2000"/></actuator></mujoco>')
+    with pytest.raises(RobotContractError, match="does not fit the atrium"):
+        build_episode(RunConfig(n_agents=2, robot=str(big), policies=("straight", "sf")))

@@ -64,6 +64,18 @@ def test_parked_robot_counts_only_under_stay() -> None:
     assert agent_metrics(tr)["min_distance"][0] == pytest.approx(2.0)
 
 
+def test_episode_min_pairwise_distance_skips_agents_that_left() -> None:
+    """The parked agent 1 of _approach is 1.0 m from agent 0 at the end (stay), never under
+    leave after its arrival at step 0: there the closest approach is the 2.0 m of step 0."""
+    from scn_mujoco.metrics import episode_metrics
+
+    tr = _approach()
+    assert episode_metrics(tr)["min_pairwise_distance"] == pytest.approx(2.0)
+    assert episode_metrics(tr, arrival="stay")["min_pairwise_distance"] == pytest.approx(1.0)
+    one = _traj(tr.positions[:, :1], tr.velocities[:, :1], tr.goals[:1], [-1])
+    assert episode_metrics(one)["min_pairwise_distance"] is None
+
+
 def test_path_ratio_and_spl() -> None:
     p = np.zeros((5, 3, 2))
     p[:, 0, 0] = 0.425 * np.arange(5)  # straight to (2, 0): arrives at step 4, 0.3 m short

@@ -15,7 +15,6 @@ from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
 from scn_mujoco.outputs import RunOutputs
 from scn_mujoco.policies import policy_help
-from scn_mujoco.robots import check_fits
 from scn_mujoco.scenarios import MIN_SEPARATION, capacity
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.validation import (
@@ -37,8 +36,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -
     p.add_argument("--seed", type=seed, default=0,
                    help="scenario seed, an integer in [0, 2**63) (default 0)")
     p.add_argument("--robot", default="disc",
-                   help="robot of the planning agents (scn/straight), a shipped name (disc,"
-                        " square) or an MJCF path; with only sf agents, the robot of all")
+                   help="robot of the planning agents (scn, straight, plug-ins), a shipped name"
+                        " (disc, square) or an MJCF path; with only sf agents, the robot of all")
     p.add_argument("--crowd-robot", default=None, help="robot of the social-force agents")
     p.add_argument("--max-steps", type=positive_int, default=None,
                    help="time limit in control steps of 0.2 s (default 300 = 60 s, at most"
@@ -101,10 +100,7 @@ def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
         if given:
             raise ConfigError(f"{', '.join(given)} shape the video: add --video PATH.mp4")
     video = _video_options(args) if args.video else None
-    episode = build_episode(config)
-    for robot in {r.path: r for r in episode.world.robots}.values():
-        check_fits(robot, episode.world.arena, MIN_SEPARATION)
-    return episode, video
+    return build_episode(config), video  # (build_episode checks that the robots fit)
 
 
 def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
