@@ -117,6 +117,9 @@ ROBOTS = {
     "kv_huge": dict(jx="", radius=0.2, mass=10, actuators=_VELOCITY.format(kv="1e12")),
     "negative_damping": dict(jx='damping="-1e4"', radius=0.2, mass=10,
                              actuators=_MOTORS.format(g=1)),
+    # stable enough to pass a push test, but tracking 1.2 m/s at up to 2.1 m/s
+    "mild_negative_damping": dict(jx='damping="-500"', radius=0.2, mass=10,
+                                  actuators=_VELOCITY.format(kv="800")),
     "infinite_mass": dict(jx="", radius=0.2, mass="inf", actuators=_MOTORS.format(g=1)),
     "nan_gear": dict(jx="", radius=0.2, mass=10, actuators=_MOTORS.format(g="nan")),
     "nan_kv": dict(jx="", radius=0.2, mass=10, actuators=_VELOCITY.format(kv="nan")),
@@ -126,7 +129,8 @@ ROBOTS = {
     "radius_3m": dict(jx="", radius=3.0, mass=10, actuators=_MOTORS.format(g=1)),
     "radius_0.6m": dict(jx="", radius=0.6, mass=10, actuators=_MOTORS.format(g=1)),
 }
-UNSTABLE = ("kv_huge", "negative_damping", "infinite_mass", "nan_gear", "nan_kv")
+UNSTABLE = ("kv_huge", "negative_damping", "mild_negative_damping", "infinite_mass", "nan_gear",
+            "nan_kv")
 CANNOT_MOVE = ("zero_gear", "huge_mass")
 TOO_BIG = ("radius_3m", "radius_0.6m")
 
@@ -160,7 +164,7 @@ GEN = ["dataset", "generate", "--arena", "hallway", "--agents", "3", "--workers"
 def test_robot_that_cannot_work_is_refused_by_run(name: str, robot_dir: Path,
                                                   tmp_path: Path) -> None:
     line = refused([*RUN, "--robot", str(robot_dir / f"{name}.xml"), "--out", "o"], tmp_path,
-                   match="fails the dry run")
+                   match="negative damping" if "negative" in name else "fails the dry run")
     assert f"{name}.xml" in line
     assert ("cannot move" in line) == (name in CANNOT_MOVE)
 
