@@ -234,3 +234,14 @@ def test_example_suites_dry_run(path: Path, capsys: pytest.CaptureFixture[str]):
     assert suite.cells or suite.datasets
     code, out, err = _cli(["sweep", str(path), "--dry-run"], capsys)
     assert code == 0 and "estimated cost" in out
+
+
+@pytest.mark.parametrize("out", ["afile", ""])
+def test_sweep_out_that_cannot_be_a_folder(out: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]):
+    (tmp_path / "afile").write_text("keep")
+    target = str(tmp_path / out) if out else ""
+    code, _, err = _cli(["sweep", str(_suite(tmp_path, tmp_path)), "--out", target], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert ("existing file, not a folder" if out else "--out must not be empty") in err
+    assert (tmp_path / "afile").read_text() == "keep"

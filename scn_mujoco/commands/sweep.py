@@ -16,13 +16,14 @@ from pathlib import Path
 
 from scn_mujoco.backend import add_backend_arguments, make_backend, spec_from_args
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.validation import check_output_dir
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sweep", help="a grid of studies and datasets from a TOML suite file",
                        description=__doc__.split("\n\n", 1)[1])
     p.add_argument("suite", type=Path, help="the suite file (TOML)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", default=None,
                    help="output folder (resumed when it holds the same suite)")
     p.add_argument("--dry-run", action="store_true",
                    help="check the suite, print the cells and an estimated cost, run nothing")
@@ -43,6 +44,7 @@ def handle(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise ConfigError("--out is required (or --dry-run)")
+    out = check_output_dir(args.out)
     spec.preflight()
     backend_argv = ["--backend", spec.name]
     if spec.ray_address:
@@ -50,9 +52,9 @@ def handle(args: argparse.Namespace) -> int:
     # One Ray instance for the whole sweep: every cell's back end joins it.
     owner = make_backend(spec) if spec.name == "ray" else contextlib.nullcontext()
     with owner:
-        index = run_sweep(suite, args.out, backend_argv=backend_argv, dataset_backend=spec,
+        index = run_sweep(suite, out, backend_argv=backend_argv, dataset_backend=spec,
                           workers=args.workers, progress=not args.quiet,
                           say=lambda line: print(line, file=sys.stderr))
     print(f"{len(index['cells'])} cells and {len(index['datasets'])} datasets done; wrote "
-          f"{args.out / 'sweep.json'}")
+          f"{out / 'sweep.json'}")
     return 0
