@@ -290,8 +290,11 @@ def test_empty_paths_and_video_options_without_a_video(args: list[str], match: s
     refused([*RUN, *args], tmp_path, match=match, isolated=False)
 
 
-def test_empty_demo_out_is_refused(tmp_path: Path) -> None:
-    refused(["demo", "--out", ""], tmp_path, match="--out must not be empty", isolated=False)
+@pytest.mark.parametrize("command", [
+    ["demo"], [*GEN, "--experiments", "2"], ["train", "--agents", "3", "--dataset", "d.h5"]],
+    ids=["demo", "dataset", "train"])
+def test_empty_out_is_refused(command: list[str], tmp_path: Path) -> None:
+    refused([*command, "--out", ""], tmp_path, match="must not be empty", isolated=False)
 
 
 @pytest.mark.parametrize("side", [".json", ".optim.safetensors"])

@@ -38,7 +38,7 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
                    help="number of experiments N_exp (the file is preallocated: it must fit the"
                         " free disk)")
     g.add_argument("--seed", type=seed, default=0, help="dataset seed in [0, 2**63) (default 0)")
-    g.add_argument("--out", required=True, type=Path, help="output HDF5 file")
+    g.add_argument("--out", required=True, type=_path, help="output HDF5 file")
     g.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: cores)")
     g.add_argument("--resume", action="store_true",
@@ -144,3 +144,10 @@ def _info(args: argparse.Namespace) -> int:
     with open_dataset(args.path) as ds:
         sys.stdout.write(info_markdown(ds, windows))
     return 0
+
+
+def _path(text: str) -> Path:
+    """An argparse type: a non-empty path (Path("") would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return Path(text)

@@ -215,6 +215,8 @@ def handle_train(args: argparse.Namespace) -> int:
     from scn_mujoco.training.train_config import TrainConfig
     from scn_mujoco.training.windows import WindowSpec
 
+    if not args.out.strip():
+        raise ConfigError("--out must not be empty")
     out = Path(args.out)
     if out.suffix != ".safetensors":
         raise ConfigError(f"--out must name a .safetensors file, got {out}")
