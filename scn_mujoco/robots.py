@@ -34,11 +34,6 @@ from scn_mujoco.recorder import last_warning_message, warning_names
 
 ROBOTS: dict[str, str] = {"disc": "disc.xml", "square": "square.xml"}
 
-_ROUND_GEOMS = tuple(
-    int(t) for t in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE,
-                     mujoco.mjtGeom.mjGEOM_CAPSULE)
-)
-
 ACTUATOR_MOTOR = "motor"
 ACTUATOR_VELOCITY = "velocity"
 ACTUATOR_POSITION = "position"
@@ -169,19 +164,7 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
     if geoms.size == 0:
         raise RobotContractError(f"{where}: no collision geom (non-zero contype/conaffinity)")
     centre = data.xpos[body_id, :2]
-    reach = np.linalg.norm(data.geom_xpos[geoms, :2] - centre, axis=1) + model.geom_rbound[geoms]
-    # rbound is a bounding sphere; for boxes and cylinders use the planar half-diagonal.
-    planar = []
-    for g, r in zip(geoms, reach, strict=True):
-        size = model.geom_size[g]
-        gtype = int(model.geom_type[g])
-        off = np.linalg.norm(data.geom_xpos[g, :2] - centre)
-        if gtype == int(mujoco.mjtGeom.mjGEOM_BOX):
-            planar.append(off + float(np.hypot(size[0], size[1])))
-        elif gtype in _ROUND_GEOMS:
-            planar.append(off + float(size[0]))
-        else:
-            planar.append(float(r))
+    planar = [_planar_reach(model, data, int(g), centre) for g in geoms]
     spec = RobotSpec(
         name=str(name_or_path) if str(name_or_path) in ROBOTS else path.stem,
         path=path,
@@ -204,6 +187,46 @@ DRY_RUN_SPEED = 1.0
 DRY_RUN_MIN_TRAVEL = 0.1
 #: Travel above which a push counts as unstable [m] (a 1 m/s push cannot honestly go this far).
 DRY_RUN_MAX_TRAVEL = 50.0
+
+
+#: Angles at which a cylinder's end circles are sampled by :func:`_planar_reach`; the result is
+#: raised by the largest shortfall of that sampling, r (1 - cos(pi / n)), so it never falls short.
+_CIRCLE_SAMPLES = 128
+
+
+def _planar_reach(model: mujoco.MjModel, data: mujoco.MjData, g: int, centre: np.ndarray
+                  ) -> float:
+    """Largest horizontal distance from ``centre`` (the base origin, xy) of a point of geom
+    ``g``, in the pose of ``data``: exact for spheres, capsules, boxes, upright cylinders and
+    meshes (their vertices), at most 0.03 % of the radius above it for tilted cylinders, the
+    bounding sphere for other shapes."""
+    pos, rot = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3)
+    size = model.geom_size[g]
+    gtype = int(model.geom_type[g])
+
+    def farthest(local: np.ndarray) -> float:  # points (k, 3) in the geom's frame
+        world = pos + local @ rot.T
+        return float(np.linalg.norm(world[:, :2] - centre, axis=1).max())
+
+    if gtype == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+        return float(np.linalg.norm(pos[:2] - centre)) + float(size[0])
+    if gtype == int(mujoco.mjtGeom.mjGEOM_CAPSULE):  # a segment swept by a sphere
+        return farthest(np.array([[0.0, 0.0, size[1]], [0.0, 0.0, -size[1]]])) + float(size[0])
+    if gtype == int(mujoco.mjtGeom.mjGEOM_BOX):
+        corners = np.array(np.meshgrid(*([[-1.0, 1.0]] * 3), indexing="ij")).reshape(3, -1).T
+        return farthest(corners * size)
+    if gtype == int(mujoco.mjtGeom.mjGEOM_CYLINDER) and abs(rot[2, 2]) > 1.0 - 1e-12:
+        return float(np.linalg.norm(pos[:2] - centre)) + float(size[0])  # upright: a disc
+    if gtype == int(mujoco.mjtGeom.mjGEOM_CYLINDER):  # tilted: its two end circles
+        a = np.linspace(0.0, 2.0 * np.pi, _CIRCLE_SAMPLES, endpoint=False)
+        ring = np.stack([size[0] * np.cos(a), size[0] * np.sin(a), np.zeros_like(a)], axis=1)
+        ends = np.concatenate([ring + [0.0, 0.0, size[1]], ring - [0.0, 0.0, size[1]]])
+        return farthest(ends) + float(size[0]) * (1.0 - np.cos(np.pi / _CIRCLE_SAMPLES))
+    if gtype == int(mujoco.mjtGeom.mjGEOM_MESH) and model.geom_dataid[g] >= 0:
+        mesh = int(model.geom_dataid[g])
+        start, count = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+        return farthest(np.asarray(model.mesh_vert[start:start + count], dtype=float))
+    return float(np.linalg.norm(pos[:2] - centre)) + float(model.geom_rbound[g])
 
 
 def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:

@@ -187,3 +187,26 @@ def test_cli_refuses_contract_breaking_robot(tmp_path: Path, capsys) -> None:
     assert len(lines) == 1 and lines[0].startswith("scn-mujoco: error:")
     assert "no <actuator> drives joint(s) jx, jy" in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("geom, radius", [
+    # a cylinder lying along x (radius 0.1, half-length 0.3): its far rim at (0.3, 0.1)
+    ('<geom type="cylinder" size="0.1 0.3" euler="0 90 0" mass="10"/>', np.hypot(0.3, 0.1)),
+    # a capsule along y, offset 0.1 in x: its far end's sphere reaches hypot(0.1, 0.25) + 0.05
+    ('<geom type="capsule" size="0.05 0.25" pos="0.1 0 0" euler="90 0 0" mass="10"/>',
+     np.hypot(0.1, 0.25) + 0.05),
+    # a box turned 30 degrees about z: its corners, not a bounding sphere
+    ('<geom type="box" size="0.2 0.1 0.3" euler="0 0 30" mass="10"/>', np.hypot(0.2, 0.1)),
+    # an octagonal prism mesh of circumradius 0.22 (its bounding sphere is ~0.30)
+    ('<geom type="mesh" mesh="oct" mass="10"/>', 0.22),
+])
+def test_footprint_of_tilted_and_mesh_geoms(geom: str, radius: float, tmp_path: Path) -> None:
+    a = np.arange(8) * np.pi / 4
+    verts = " ".join(f"{0.22 * np.cos(t):.12f} {0.22 * np.sin(t):.12f} {z}"
+                     for z in (-0.2, 0.2) for t in a)
+    assets = f'<asset><mesh name="oct" vertex="{verts}"/></asset>'
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + geom).replace('<mujoco model="r">',
+                                                     f'<mujoco model="r">{assets}'))
+    got = load_robot(path, dry_run=False).footprint_radius
+    assert radius - 1e-6 <= got <= radius + 1e-4  # (mesh vertices are float32; a ring sampled)
