@@ -138,10 +138,5 @@ echo "wrote reports/counterfactual_actions.{md,json}"
 # running the exploration-trained action model; the crowd's certainty is measured with the
 # shipped context models (assets/models/explore links them). Resumes when rerun.
 if [ "${STUDY:-1}" != 0 ]; then
-  for seed in 0 2017; do
-    suffix=""; [ "$seed" != 0 ] && suffix="_seed${seed}"
-    MUJOCO_GL="${MUJOCO_GL:-egl}" "$CLI" evaluate --agents 4 --scenarios 200 --arena atrium \
-      --seed "$seed" --planner scn,straight --arrived leave,stay --quiet \
-      --checkpoint-dir assets/models/explore --out "reports/study_atrium_explore_n4${suffix}"
-  done
+  study_arm assets/models/explore reports/study_atrium_explore_n4
 fi

@@ -15,3 +15,18 @@ model_set() {
     for ext in safetensors json; do [ -e "$dir/$f.$ext" ] || ln -s "../$f.$ext" "$dir/$f.$ext"; done
   done
 }
+
+# study_arm DIR OUT [EVALUATE OPTIONS...]: the committed atrium n = 4 study (200 scenarios, seeds
+# 0 and 2017, `leave` and `stay`, planners scn and straight) with `--checkpoint-dir DIR`, into
+# OUT (seed 0) and OUT_seed2017; resumable. Compare an arm with the committed study by
+# `python scripts/compare_study_arms.py reports/study_atrium OUT`.
+study_arm() {
+  local dir=$1 out=$2 seed suffix
+  shift 2
+  for seed in 0 2017; do
+    suffix=""; [ "$seed" != 0 ] && suffix="_seed${seed}"
+    MUJOCO_GL="${MUJOCO_GL:-egl}" .venv/bin/scn-mujoco evaluate --agents 4 --scenarios 200 \
+      --arena atrium --seed "$seed" --planner scn,straight --arrived leave,stay --quiet \
+      --checkpoint-dir "$dir" --out "${out}${suffix}" "$@"
+  done
+}

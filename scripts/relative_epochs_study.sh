@@ -11,13 +11,7 @@
 # Resumable (evaluate skips finished scenarios). Usage: bash scripts/relative_epochs_study.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-CLI=.venv/bin/scn-mujoco
 E=models_next/rel_epochs/ep5 R=assets/models/relative_ep5
 source scripts/model_set.sh
 model_set "$R" "$E/scn_n4_action" "$E/scn_n4_context" relative_n4_context
-for seed in 0 2017; do
-  suffix=""; [ "$seed" != 0 ] && suffix="_seed${seed}"
-  MUJOCO_GL="${MUJOCO_GL:-egl}" "$CLI" evaluate --agents 4 --scenarios 200 --arena atrium \
-    --seed "$seed" --planner scn,straight --arrived leave,stay --quiet --workers 2 \
-    --checkpoint-dir "$R" --out "reports/study_atrium_relative_ep5_n4${suffix}"
-done
+study_arm "$R" reports/study_atrium_relative_ep5_n4 --workers 2

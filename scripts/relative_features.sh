@@ -87,10 +87,5 @@ done
 # The study arm: the committed atrium n = 4 study (same scenarios, seeds 0 and 2017, `stay` and
 # `leave`) with SCN on the relative action model; compare with
 # `python scripts/compare_study_arms.py reports/study_atrium reports/study_atrium_relative_n4`.
-for seed in 0 2017; do
-  suffix=""; [ "$seed" != 0 ] && suffix="_seed${seed}"
-  MUJOCO_GL="${MUJOCO_GL:-egl}" "$CLI" evaluate --agents 4 --scenarios 200 --arena atrium \
-    --seed "$seed" --planner scn,straight --arrived leave,stay --quiet --workers 2 \
-    --checkpoint-dir "$R" --out "reports/study_atrium_relative_n4${suffix}"
-done
+study_arm "$R" reports/study_atrium_relative_n4 --workers 2
 .venv/bin/python scripts/relative_features_report.py "$S" "$F" > reports/relative_features.md
