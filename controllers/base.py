@@ -20,6 +20,8 @@ import numpy as np
 class Observation:
     """What every policy sees at control step ``step`` (world frame, SI units).
 
+    The simulator hands out every array as a read-only view of its state (copy to change one).
+
     Attributes:
         step: control step index k (time k * dt).
         dt: control step [s].
@@ -27,7 +29,7 @@ class Observation:
         velocities: planar base velocities, shape (n, 2) [m/s].
         starts: start positions, shape (n, 2) [m].
         goals: destinations, shape (n, 2) [m].
-        history: positions of every step so far, shape (step + 1, n, 2) [m] (read-only view).
+        history: positions of every step so far, shape (step + 1, n, 2) [m].
         arrived: whether each agent has reached its goal region, shape (n,).
         masses: robot masses, shape (n,) [kg].
         radii: footprint radii, shape (n,) [m].

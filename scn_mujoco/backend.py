@@ -193,6 +193,9 @@ def check_reachable(address: str, timeout: float = 10.0) -> None:
 #: Seconds :func:`probe_ray` waits for a cluster to answer (joining a healthy one takes a few).
 RAY_PROBE_TIMEOUT_S = 45.0
 
+#: Addresses :func:`probe_ray` found a cluster at in this process.
+_PROBED: set[str] = set()
+
 _PROBE = ("import sys, logging, ray\n"
           "ray.init(address=sys.argv[1], include_dashboard=False, log_to_driver=False,"
           " logging_level=logging.ERROR)\n"
@@ -212,6 +215,8 @@ def probe_ray(address: str, timeout: float | None = None) -> None:
     """
     import subprocess
 
+    if address in _PROBED:  # once per process (a sweep's cells share one address)
+        return
     timeout = RAY_PROBE_TIMEOUT_S if timeout is None else timeout
     try:
         proc = subprocess.run([sys.executable, "-c", _PROBE, address], capture_output=True,
@@ -224,6 +229,7 @@ def probe_ray(address: str, timeout: float | None = None) -> None:
                  if re.match(r"\w+(\.\w+)*(Error|Exception)\b", ln.strip())]
         why = lines[-1] if lines else f"exit status {proc.returncode}"
         raise BackendError(f"cannot join Ray at {address}: {why}")
+    _PROBED.add(address)
 
 
 def import_ray(*, local: bool) -> Any:

@@ -19,7 +19,12 @@ from pathlib import Path
 
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.locking import output_lock
-from scn_mujoco.validation import check_distinct_outputs, check_output_dir, check_output_file
+from scn_mujoco.validation import (
+    check_distinct_outputs,
+    check_output_dir,
+    check_output_file,
+    check_path_text,
+)
 
 #: The files of a run folder (a folder holding either holds a run).
 RUN_FILES = ("trajectory.npz", "metrics.json")
@@ -40,8 +45,8 @@ class RunOutputs:
            overwrite: bool = False, out_option: str = "--out") -> RunOutputs:
         """From the options as given (None: not asked for; an empty string is refused)."""
         for option, value in ((out_option, out), ("--video", video), ("--rerun", rerun)):
-            if isinstance(value, str) and not value.strip():
-                raise ConfigError(f"{option} must not be empty")
+            if isinstance(value, str):
+                check_path_text(value, option)
         return RunOutputs(Path(out), Path(video) if video else None,
                           Path(rerun) if rerun else None, overwrite, out_option)
 

@@ -237,12 +237,11 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
         spec: what :func:`load_robot` found (joints, actuator kind, mass).
         where: "robot file PATH", the start of every message.
     """
-    for jname in spec.joints:  # energy fed in: unstable or tracking badly, whatever the size
-        jid = model.joint(jname).id
-        damping = float(model.dof_damping[model.jnt_dofadr[jid]])
-        if damping < 0:
-            raise RobotContractError(f"{where}: joint {jname} has negative damping {damping:g}"
-                                     " (it feeds energy into the motion)")
+    for dof in np.flatnonzero(model.dof_damping < 0):  # energy fed in, whatever the size
+        jname = model.joint(int(model.dof_jntid[dof])).name or f"#{int(model.dof_jntid[dof])}"
+        raise RobotContractError(f"{where}: joint {jname} has negative damping "
+                                 f"{float(model.dof_damping[dof]):g} (it feeds energy into the "
+                                 "motion)")
     model.opt.timestep = PHYSICS_TIMESTEP
     steps = max(1, round(DRY_RUN_TIME / PHYSICS_TIMESTEP))
     for axis, jname in zip("xy", spec.joints[:2], strict=True):

@@ -281,7 +281,7 @@ class Simulator:
                 info = getattr(policy, "last_info", None)
                 if info:
                     rec.log_info(k, int(agents[0]), info)
-                self._apply(policy.name, cmd, active)
+                self._apply(f"policy {policy.name!r} returned", cmd, active)
         stopped = self._stopped
         if len(stopped):  # -m v / dt
             driver.apply_brakes(stopped, self._neg_mass, rec.velocities[k], dt)
@@ -350,10 +350,10 @@ class Simulator:
             info = getattr(policy, "last_info", None)
             if info:
                 self.recorder.log_info(self.k, int(agents[0]), info)
-            self._apply(policy.name, cmd, active)
+            self._apply(f"policy {policy.name!r} returned", cmd, active)
         for a in external:
             if not arrived[a]:
-                self._apply("override", _one_agent(overrides[int(a)]), np.array([a]))
+                self._apply(f"the override for agent {a} is", overrides[int(a)], np.array([a]))
 
     def _substeps(self, done: int, tracking: bool, step_contacts: dict) -> None:
         """The rest of the control step from substep ``done``, one chunk at a time, with the
@@ -371,12 +371,13 @@ class Simulator:
             if d.ncon:
                 scan_contacts(d, idx.geom_agent, idx.is_wall, step_contacts)
 
-    def _apply(self, name: str, cmd: object, agents: np.ndarray) -> None:
+    def _apply(self, who: str, cmd: object, agents: np.ndarray) -> None:
+        """Hand a command to the driver; ``who`` starts any error ("policy 'x' returned")."""
         w = self.world
         if isinstance(cmd, PlanarForce):
-            self.driver.apply_forces(agents, _checked(name, cmd, agents), w.dt)
+            self.driver.apply_forces(agents, _checked(who, cmd, agents), w.dt)
         elif isinstance(cmd, PlanarVelocity):
-            vel = _checked(name, cmd, agents)
+            vel = _checked(who, cmd, agents)
             q = w.data.qpos[w.index.qpos[agents]]
             targets = np.stack(
                 [self._velocity_controller(a).joint_velocities(q[j], vel[j], w.dt)
@@ -384,8 +385,8 @@ class Simulator:
             )
             self.driver.set_velocity_targets(agents, targets)
         else:
-            raise ConfigError(f"policy {name!r} returned {type(cmd).__name__}, not a"
-                              " PlanarForce or PlanarVelocity")
+            raise ConfigError(f"{who} {type(cmd).__name__}, not a PlanarForce or "
+                              "PlanarVelocity")
 
     def trajectory(self) -> Trajectory:
         """The episode so far (the whole episode once done or truncated)."""
@@ -417,43 +418,27 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return v
 
 
-def _checked(name: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
-    """A policy's command as a float array of shape (m, 3) or (m, 2), finite; ConfigError
-    naming the policy otherwise (a plug-in's mistake is not an error of the simulator)."""
+def _checked(who: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
+    """A command as a float array of shape (m, 3) or (m, 2), finite; ConfigError starting with
+    ``who`` otherwise ("policy 'x' returned": a plug-in's mistake is not the simulator's)."""
     velocity = isinstance(cmd, PlanarVelocity)
     raw = cmd.velocity if velocity else cmd.force
     what, width = ("PlanarVelocity", 3) if velocity else ("PlanarForce", 2)
     try:
-        arr = np.asarray(raw, dtype=float)
+        arr = np.asarray(raw)
+        if arr.dtype.kind not in "biuf":  # (strings would convert: "1" -> 1.0)
+            raise TypeError
+        arr = arr.astype(float, copy=False)
     except (TypeError, ValueError):
-        raise ConfigError(f"policy {name!r} returned a {what} that is not numbers: "
-                          f"{raw!r:.80}") from None
+        raise ConfigError(f"{who} a {what} that is not numbers: {raw!r:.80}") from None
     m = len(agents)
     if arr.shape != (m, width) and not (m == 1 and arr.shape == (width,)):
-        raise ConfigError(f"policy {name!r} returned a {what} of shape {arr.shape} for {m} "
-                          f"agent{'s' if m != 1 else ''}; expected ({m}, {width})")
+        raise ConfigError(f"{who} a {what} of shape {arr.shape} for {m} agent"
+                          f"{'s' if m != 1 else ''}; expected ({m}, {width})")
     if not np.isfinite(arr).all():
-        raise ConfigError(f"policy {name!r} returned a {what} with NaN or infinite values for "
-                          f"agents {agents.tolist()}")
+        raise ConfigError(f"{who} a {what} with NaN or infinite values for agents "
+                          f"{agents.tolist()}")
     return arr.reshape(m, width)
-
-
-def _one_agent(cmd: Command) -> Command:
-    """An override for one agent with its leading agent axis, (1, 3) or (1, 2)."""
-    if isinstance(cmd, PlanarVelocity):
-        v = np.asarray(cmd.velocity, float).reshape(-1)
-        if v.shape != (3,) or not np.isfinite(v).all():
-            raise ConfigError(f"a velocity override needs 3 finite numbers (vx, vy, wz), got"
-                              f" {np.asarray(cmd.velocity).tolist()}")
-        return PlanarVelocity(v[None])
-    if isinstance(cmd, PlanarForce):
-        f = np.asarray(cmd.force, float).reshape(-1)
-        if f.shape != (2,) or not np.isfinite(f).all():
-            raise ConfigError(f"a force override needs 2 finite numbers (fx, fy), got"
-                              f" {np.asarray(cmd.force).tolist()}")
-        return PlanarForce(f[None])
-    raise ConfigError(f"an override must be a PlanarVelocity or PlanarForce, got"
-                      f" {type(cmd).__name__}")
 
 
 _OUTLINES: dict = {}

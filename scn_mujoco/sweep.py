@@ -56,6 +56,8 @@ from scn_mujoco.errors import ConfigError
 SWEEP_FORMAT = "scn-mujoco-sweep"
 SWEEP_FORMAT_VERSION = 1
 INDEX_NAME = "sweep.json"
+#: Folder under the sweep's --out that holds one study folder per cell.
+CELLS_DIR = "cells"
 TABLES = ("sweep", "study", "grid", "datasets")
 SWEEP_KEYS = {"name": str, "description": str}
 #: Options of ``evaluate`` that the ``sweep`` command sets itself.
@@ -210,9 +212,13 @@ def _dataset(i: int, entry: Any) -> DatasetEntry:
     if not entry["out"].strip():
         raise ConfigError(f"{where}.out: empty path")
     rel = PurePosixPath(entry["out"].replace("\\", "/"))
-    if rel.is_absolute() or ".." in rel.parts:  # the sweep writes under its --out only
-        raise ConfigError(f"{where}.out: {entry['out']!r} must be a path inside the sweep's "
-                          "--out (relative, without '..')")
+    if rel.is_absolute() or ".." in rel.parts or not rel.parts:  # under the sweep's --out only
+        raise ConfigError(f"{where}.out: {entry['out']!r} must be a file path inside the "
+                          "sweep's --out (relative, without '..')")
+    if rel.parts[0] in (INDEX_NAME, CELLS_DIR):
+        raise ConfigError(f"{where}.out: {entry['out']!r} is the sweep's own "
+                          f"{rel.parts[0]}")
+    entry = {**entry, "out": str(rel)}  # one spelling per file ("./a.h5" is "a.h5")
     for key in ("agents", "experiments", "chunk_size"):
         if key in entry and entry[key] < 1:
             raise ConfigError(f"{where}.{key}: must be positive, got {entry[key]}")
@@ -446,7 +452,7 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
     index_path = out / INDEX_NAME
     _write_json(index_path, index)
     for entry in suite.datasets:
-        target = Path(entry.out) if Path(entry.out).is_absolute() else out / entry.out
+        target = out / entry.out
         spec = DatasetSpec(entry.arena, entry.agents, entry.experiments, entry.seed, entry.robot)
         kw = {"chunk_size": entry.chunk_size} if entry.chunk_size else {}
         r = generate_dataset(target, spec, workers=workers, resume=True, progress=progress,
@@ -459,7 +465,7 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
              *([] if progress else ["--quiet"])]
     for cell in suite.cells:
         record = index["cells"].get(cell.name)
-        folder = out / "cells" / cell.name
+        folder = out / CELLS_DIR / cell.name
         if record and record.get("done") and (folder / "report.json").is_file():
             continue
         args = cell_args(cell, folder, extra)

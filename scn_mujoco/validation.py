@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from scn_mujoco.errors import ConfigError
@@ -224,9 +225,10 @@ def _check_writable_folder(folder: Path, path: str | Path, option: str) -> None:
         raise ConfigError(f"{option} {path}: no permission to write in {anc}")
 
 
-def _check_text(path: str | Path, option: str) -> None:
-    """ConfigError for an empty path or one the operating system cannot name (a NUL byte)."""
-    if str(path) == "":
+def check_path_text(path: str | Path, option: str) -> None:
+    """ConfigError for an empty or blank path (``Path("")`` would be the current folder) or one
+    the operating system cannot name (a NUL byte); the one rule for every path option."""
+    if not str(path).strip():
         raise ConfigError(f"{option} must not be empty")
     if "\x00" in str(path):
         raise ConfigError(f"{option} {str(path)!r} contains a NUL character")
@@ -239,7 +241,7 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     existing ancestor) that is read-only or not writable by this user.
     """
     p = Path(path)
-    _check_text(path, option)
+    check_path_text(path, option)
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{option} {path} is an existing file, not a folder")
     _check_writable_folder(p, path, option)
@@ -252,7 +254,7 @@ def check_output_file(path: str | Path, option: str, *, suffixes: tuple[str, ...
     Refused: an empty path, an existing folder, a wrong suffix (when ``suffixes`` is given),
     an existing read-only file, and every case of :func:`check_output_dir` for its folder.
     """
-    _check_text(path, option)
+    check_path_text(path, option)
     p = Path(path)
     if p.is_dir() or str(path).endswith(os.sep):
         raise ConfigError(f"{option} {path} is a folder, not a file")
@@ -266,14 +268,19 @@ def check_output_file(path: str | Path, option: str, *, suffixes: tuple[str, ...
 
 def check_distinct_outputs(paths: dict[str, str | Path | None]) -> None:
     """Raise ConfigError if two output options name the same file."""
+    check_distinct(paths.items())
+
+
+def check_distinct(pairs: Iterable[tuple[str, str | Path | None]]) -> None:
+    """Raise ConfigError if two (option, path) pairs name the same file (links resolved)."""
     seen: dict[str, str] = {}
-    for option, path in paths.items():
+    for option, path in pairs:
         if path is None:
             continue
         key = os.path.realpath(path)
         if key in seen:
-            raise ConfigError(f"{option} and {seen[key]} name the same file {path}")
-        seen[key] = option
+            raise ConfigError(f"{option} {path} and {seen[key]} name the same file")
+        seen[key] = f"{option} {path}"
 
 
 #: Largest video side [px] the CLI accepts.

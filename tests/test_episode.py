@@ -70,8 +70,12 @@ def test_override_replaces_the_policy_of_one_agent() -> None:
     assert moved_free > 1.0
     assert moved_held < 0.05
     ep.reset()
-    with pytest.raises(ConfigError, match="3 finite numbers"):
+    with pytest.raises(ConfigError, match=r"override for agent 1 is a PlanarVelocity of shape"
+                                          r" \(2,\) for 1 agent; expected \(1, 3\)"):
         ep.step({1: PlanarVelocity(np.zeros(2))})
+    with pytest.raises(ConfigError, match="override for agent 1 is a PlanarVelocity that is "
+                                          "not numbers"):
+        ep.step({1: PlanarVelocity(["a", "b", "c"])})
 
 
 def _crossing_config(arrival: str) -> tuple[RunConfig, object]:
@@ -168,6 +172,7 @@ class _Returns:
     (PlanarVelocity(np.zeros((1, 2))), r"shape \(1, 2\)"),
     (PlanarVelocity(np.full((1, 3), np.nan)), "NaN or infinite values for agents \\[0\\]"),
     (PlanarVelocity(np.array([["a", "b", "c"]])), "not numbers"),
+    (PlanarVelocity(np.array([["1", "2", "3"]])), "not numbers"),  # (they would convert)
     (PlanarForce(np.zeros((1, 3))), r"PlanarForce of shape \(1, 3\)"),
     (PlanarForce(np.array([0.0, np.inf])), "NaN or infinite"),
 ])
@@ -202,9 +207,10 @@ def test_observation_arrays_are_read_only_views() -> None:
     with pytest.raises(ValueError, match="read-only"):
         g -= obs.positions[0]
     np.testing.assert_array_equal(ep.world.goals, goals)
-    # the views follow the state: the next step's observation shows the new positions
-    ep.step()
-    assert not np.array_equal(ep.observation().positions, obs.positions)
+    # views, not copies: the arrived flags seen now change when the simulator's do
+    arrived = obs.arrived
+    ep.simulator.recorder.arrived[1] = True
+    assert arrived[1]
 
 
 @pytest.mark.parametrize("key", [7, -1, "0", 1.0, True])

@@ -283,8 +283,10 @@ def test_bad_video_or_rerun_path_fails_before_out_is_created(option: str, tmp_pa
     (["--out", "o", "--size", "320x240", "--camera", "top"], "--camera, --size shape the video"),
     (["--out", "o", "--video", "v.mp4", "--size", "321x241"], "even"),
     (["--out", "o", "--video", "v.mp4", "--size", "2x2"], "16..4096"),
+    (["--out", "o", "--video", "v.mp4", "--size", ""], "--size must look like 640x480"),
+    (["--out", "  "], "--out must not be empty"),
 ], ids=["empty-out", "empty-video", "blank-rerun", "fps-no-video", "size-no-video", "odd-size",
-        "tiny-size"])
+        "tiny-size", "empty-size", "blank-out"])
 def test_empty_paths_and_video_options_without_a_video(args: list[str], match: str,
                                                         tmp_path: Path) -> None:
     refused([*RUN, *args], tmp_path, match=match, isolated=False)
@@ -308,9 +310,9 @@ def test_train_never_replaces_a_checkpoints_side_file(side: str, small_dataset: 
 def test_train_refuses_a_dataset_given_twice_and_a_huge_hidden_size(small_dataset: Path,
                                                                     tmp_path: Path) -> None:
     base = ["train", "--agents", "3", "--out", "m.safetensors"]
-    refused([*base, "--dataset", str(small_dataset), "--dataset",
-             str(small_dataset.parent / "." / small_dataset.name)], tmp_path,
-            match="given twice", isolated=False)
+    (tmp_path / "link.h5").symlink_to(small_dataset)  # another name for the same file
+    refused([*base, "--dataset", str(small_dataset), "--dataset", "link.h5"], tmp_path,
+            match="name the same file", isolated=False)
     refused([*base, "--dataset", str(small_dataset), "--hidden", "10000000"], tmp_path,
             match="--hidden must be at most 4,096", isolated=False)
 
@@ -474,6 +476,17 @@ def test_internal_errors_are_one_line_with_a_debug_hint() -> None:
     assert code == 1 and "\n" not in line and "--debug" in line and "KeyError" in line
     line, code = describe_error(PermissionError(13, "Permission denied", "/x/y"))
     assert (line, code) == ("scn-mujoco: error: /x/y: Permission denied", 2)
+
+
+def test_path_checks_refuse_blank_and_nul_paths_in_the_python_api() -> None:
+    from scn_mujoco.errors import ConfigError
+    from scn_mujoco.validation import check_output_dir, check_output_file
+
+    for bad, why in (("a\x00b", "NUL character"), ("  ", "must not be empty")):
+        with pytest.raises(ConfigError, match=why):
+            check_output_dir(bad)
+        with pytest.raises(ConfigError, match=why):
+            check_output_file(bad, "--json")
 
 
 @pytest.mark.parametrize("argv", [

@@ -195,8 +195,10 @@ def test_cli_refuses_contract_breaking_robot(tmp_path: Path, capsys) -> None:
     # a capsule along y, offset 0.1 in x: its far end's sphere reaches hypot(0.1, 0.25) + 0.05
     ('<geom type="capsule" size="0.05 0.25" pos="0.1 0 0" euler="90 0 0" mass="10"/>',
      np.hypot(0.1, 0.25) + 0.05),
-    # a box turned 30 degrees about z: its corners, not a bounding sphere
-    ('<geom type="box" size="0.2 0.1 0.3" euler="0 0 30" mass="10"/>', np.hypot(0.2, 0.1)),
+    # a box tilted 30 degrees about y: the corner (0.2, 0.1, 0.3) reaches 0.2 cos 30 + 0.3 sin 30
+    # in x (the old planar half-diagonal ignored the tilt: 0.224)
+    ('<geom type="box" size="0.2 0.1 0.3" euler="0 30 0" mass="10"/>',
+     np.hypot(0.2 * np.cos(np.pi / 6) + 0.3 * np.sin(np.pi / 6), 0.1)),
     # an octagonal prism mesh of circumradius 0.22 (its bounding sphere is ~0.30)
     ('<geom type="mesh" mesh="oct" mass="10"/>', 0.22),
 ])

@@ -191,9 +191,16 @@ MALFORMED = [
     ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = \"4\"\nout = \"a.h5\"\n",
      "datasets[0].experiments: expected int"),
     ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"../a.h5\"\n",
-     "datasets[0].out: '../a.h5' must be a path inside the sweep's --out"),
+     "datasets[0].out: '../a.h5' must be a file path inside the sweep's --out"),
     ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"/tmp/a.h5\"\n",
-     "datasets[0].out: '/tmp/a.h5' must be a path inside"),
+     "datasets[0].out: '/tmp/a.h5' must be a file path inside"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \".\"\n",
+     "datasets[0].out: '.' must be a file path inside"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"sweep.json\"\n",
+     "datasets[0].out: 'sweep.json' is the sweep's own sweep.json"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"./a.h5\"\n"
+     "[[datasets]]\narena = \"hallway\"\nagents = 3\nexperiments = 4\nout = \"a.h5\"\n",
+     "datasets: two entries write the same out path"),
     ("[study]\nagents = 2\n", "--agents values must be at least 3"),
     ("", "grid: the suite declares no cells and no datasets"),
 ]

@@ -227,7 +227,7 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     weights, sidecar, _ = checkpoint_paths(path)
     if not weights.is_file():
         given = Path(path)
-        if given != weights and given.exists():  # e.g. a text file or a folder
+        if given.exists() and given not in checkpoint_paths(given):  # a text file, a folder
             raise CheckpointError(f"{given} is not a checkpoint (one is NAME.safetensors with "
                                   "NAME.json beside it)")
         raise CheckpointError(f"checkpoint {weights} does not exist")

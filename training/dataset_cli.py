@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from scn_mujoco.backend import add_backend_arguments, spec_from_args
+from scn_mujoco.errors import ConfigError
 from scn_mujoco.topology import token_names
-from scn_mujoco.validation import positive_int, probability, seed
+from scn_mujoco.validation import check_path_text, positive_int, probability, seed
 
 from .dataset import Dataset, open_dataset
 from .generate import CHUNK_SIZE, DatasetSpec, generate_dataset
@@ -147,7 +148,9 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _path(text: str) -> Path:
-    """An argparse type: a non-empty path (Path("") would be the current folder)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError("must not be empty")
+    """An argparse type: a path by :func:`~scn_mujoco.validation.check_path_text`'s rule."""
+    try:
+        check_path_text(text, "--out")
+    except ConfigError:
+        raise argparse.ArgumentTypeError("must not be empty") from None
     return Path(text)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
-from scn_mujoco.validation import check_output_file
+from scn_mujoco.validation import check_distinct, check_output_file, check_path_text
 
 from .features import ACTION_FEATURES
 from .windows import LAST_RULES
@@ -119,16 +119,6 @@ def _check_agents(n: int) -> None:
         raise ConfigError(f"--agents must be at least 2 (a braid needs two strands), got {n}")
 
 
-def _check_distinct(paths: list[str]) -> None:
-    """ConfigError when one file is given twice as --dataset (its windows would count twice)."""
-    seen: dict[str, str] = {}
-    for p in paths:
-        key = os.path.realpath(p)
-        if key in seen:
-            raise ConfigError(f"--dataset {p} is given twice (as {seen[key]}); each file once")
-        seen[key] = p
-
-
 def _open(paths: list[str], n: int):
     from scn_mujoco.training.dataset import open_dataset
 
@@ -169,7 +159,7 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """The run's options: from the checkpoint on --resume (explicit ones must agree)."""
     given = {k: getattr(args, k) for k in TRAIN_OPTIONS}
     if given["dataset"]:
-        _check_distinct(given["dataset"])
+        check_distinct(("--dataset", p) for p in given["dataset"])  # would count twice
         given["dataset"] = [str(Path(p).resolve()) for p in given["dataset"]]
     _check_train_options(given)
     if not args.resume:
@@ -215,8 +205,7 @@ def handle_train(args: argparse.Namespace) -> int:
     from scn_mujoco.training.train_config import TrainConfig
     from scn_mujoco.training.windows import WindowSpec
 
-    if not args.out.strip():
-        raise ConfigError("--out must not be empty")
+    check_path_text(args.out, "--out")
     out = Path(args.out)
     if out.suffix != ".safetensors":
         raise ConfigError(f"--out must name a .safetensors file, got {out}")
@@ -323,7 +312,7 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
-    _check_distinct(args.dataset)
+    check_distinct(("--dataset", p) for p in args.dataset)
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):

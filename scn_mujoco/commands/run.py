@@ -116,7 +116,8 @@ def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
 
 
 def _video_options(args: argparse.Namespace) -> dict:
-    return video_options(args.size or "640x480", args.fps, args.camera or "top")
+    return video_options("640x480" if args.size is None else args.size, args.fps,
+                         "top" if args.camera is None else args.camera)
 
 
 def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tuple[Trajectory, dict]:
