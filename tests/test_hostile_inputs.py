@@ -325,6 +325,29 @@ def test_a_file_that_is_not_a_checkpoint_is_named_as_given(small_dataset: Path,
     assert "notes.txt is not a checkpoint" in line and "notes.txt.safetensors" not in line
 
 
+def test_checkpoint_without_a_model_reading_policy_is_refused(tmp_path: Path) -> None:
+    refused([*RUN, "--checkpoint", "m.safetensors", "--out", "o"], tmp_path,
+            match="--checkpoint is read by policies that need a model", isolated=False)
+
+
+def test_evaluate_checkpoint_dir_that_is_a_file(tmp_path: Path) -> None:
+    (tmp_path / "m.safetensors").write_text("x")
+    refused(["evaluate", "--scenarios", "1", "--checkpoint-dir", "m.safetensors", "--out", "o"],
+            tmp_path, match="--checkpoint-dir m.safetensors is not a folder", isolated=False)
+
+
+def test_run_metrics_name_the_model_the_planner_read(tmp_path: Path) -> None:
+    import json
+
+    proc = in_process(["run", "--agents", "2", "--policy", "scn,sf", "--max-steps", "2", "--out",
+                       "o"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    used = json.loads((tmp_path / "o" / "metrics.json").read_text())["checkpoint"]
+    shipped = Path(__file__).resolve().parents[1] / "assets" / "models" / "scn_n2_action.safetensors"
+    assert Path(used["path"]).resolve() == shipped
+    assert used["sha256"] == hashlib.sha256(shipped.read_bytes()).hexdigest()
+
+
 def test_second_run_into_a_run_folder_needs_overwrite(tmp_path: Path) -> None:
     first = cli([*RUN, "--out", "o"], tmp_path)
     assert first.returncode == 0, first.stderr

@@ -229,3 +229,44 @@ def test_relative_action_features_are_recorded_and_read_back(tiny: Path, tmp_pat
                                    np.array([list(t.word) + [0] * (3 - len(t.word))
                                              for t in words_all], np.int8))
                                    for b in range(3)])), atol=2e-6)
+
+
+def test_resume_refuses_other_data_at_the_recorded_path_and_follows_a_moved_file(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    import shutil
+
+    data = tmp_path / "d.h5"
+    shutil.copy(tiny, data)
+    full, part = tmp_path / "full.safetensors", tmp_path / "part.safetensors"
+    assert _train(data, full) == 0
+    assert _train(data, part, "--max-steps", "3") == 0
+    before = part.read_bytes()
+    # the same path, another dataset (seed 32): refused before any training
+    other = tmp_path / "other.h5"
+    generate_dataset(other, DatasetSpec("atrium", 2, 20, 32), workers=1, chunk_size=10,
+                     progress=False)
+    data.unlink()
+    shutil.copy(other, data)
+    capsys.readouterr()
+    assert main(["train", "--out", str(part), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "is not the dataset" in err and "seed 32 (trained on 31)" in err, err
+    assert part.read_bytes() == before
+    # the right data under a new name: resumed, and equal to the uninterrupted run
+    moved = tmp_path / "moved.h5"
+    shutil.copy(tiny, moved)
+    assert main(["train", "--out", str(part), "--resume", "--dataset", str(moved)]) == 0
+    a, b = load_file(str(full)), load_file(str(part))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert read_metadata(part)["training"]["options"]["dataset"] == [str(moved.resolve())]
+
+
+def test_evaluate_refuses_an_action_model_given_as_the_context_model(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    act = tmp_path / "a.safetensors"
+    assert _train(tiny, act, "--max-steps", "2") == 0
+    capsys.readouterr()
+    assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--checkpoint",
+                 str(act), "--no-action"]) == 2
+    assert "is an action-conditioned model, a context-only model is needed" in \
+        capsys.readouterr().err

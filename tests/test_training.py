@@ -146,7 +146,7 @@ def test_checkpoint_round_trip(tmp_path: Path) -> None:
 
 def test_checkpoint_refusals(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path / "c.safetensors", small_model(3))
-    with pytest.raises(CheckpointError, match=r"trained for n=3 agents, this scenario has 4"):
+    with pytest.raises(CheckpointError, match=r"trained for n=3 agents, 4 are needed here"):
         load_checkpoint(path, expect_n=4)
     with pytest.raises(CheckpointError, match="action-conditioned model, a context-only"):
         load_checkpoint(path, expect_action=False)

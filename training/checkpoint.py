@@ -288,7 +288,7 @@ def load_checkpoint(
     n, with_action = int(meta["n"]), bool(meta["with_action"])
     if expect_n is not None and n != expect_n:
         raise CheckpointError(
-            f"checkpoint {weights} was trained for n={n} agents, this scenario has {expect_n}"
+            f"checkpoint {weights} was trained for n={n} agents, {expect_n} are needed here"
         )
     if expect_action is not None and with_action != expect_action:
         have = "an action-conditioned" if with_action else "a context-only"

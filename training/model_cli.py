@@ -29,6 +29,8 @@ TRAIN_OPTIONS: dict[str, Any] = {
 #: Largest --hidden (the paper uses 80; 4,096 already means ~2 GB of LSTM weights and optimizer
 #: state), checked before any data is loaded.
 MAX_HIDDEN = 4096
+#: Default of ``train --save-every`` [s]: a killed run loses at most this much training.
+DEFAULT_SAVE_EVERY_S = 600.0
 #: Options added after checkpoints were first written (those checkpoints ran with the default).
 LATER_OPTIONS = ("explored_only", "action_features")
 
@@ -76,8 +78,10 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                    help="continue the checkpoint at --out with its recorded options")
     t.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many optimizer steps in total (resumable mid-epoch)")
-    t.add_argument("--save-every", type=float, default=None, metavar="SECONDS",
-                   help="also checkpoint mid-epoch every SECONDS of training (killed jobs)")
+    t.add_argument("--save-every", type=float, default=DEFAULT_SAVE_EVERY_S, metavar="SECONDS",
+                   help="also checkpoint mid-epoch every SECONDS of training, so that a killed "
+                        f"job resumes from there (default {DEFAULT_SAVE_EVERY_S:.0f}; 0: only "
+                        "at epoch ends)")
     t.add_argument("--max-train-s", type=float, default=None, metavar="SECONDS",
                    help="stop once the time inside training steps (all invocations) reaches "
                         "SECONDS (learning curves at equal compute time; resumable)")
@@ -178,6 +182,11 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     for k, v in given.items():
         if v is None or k == "epochs" or v == recorded[k]:
             continue
+        if k == "dataset" and len(v) == len(recorded[k]):  # moved files: handle_train checks
+            for p in v:                                     # that they hold the recorded data
+                if not Path(p).is_file():
+                    raise ConfigError(f"--resume: --dataset {p} does not exist")
+            continue
         flag = "--" + k.replace("_", "-")
         shown = " ".join(map(str, v)) if isinstance(v, list) else v
         raise ConfigError(f"--resume: {flag} {shown} differs from the checkpoint's "
@@ -185,7 +194,23 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     opts = dict(recorded)
     if given["epochs"] is not None:
         opts["epochs"] = given["epochs"]
+    if given["dataset"]:
+        opts["dataset"] = given["dataset"]
     return opts
+
+
+#: What a resumed run's datasets must share with those the checkpoint was trained on.
+_DATA_IDENTITY = ("arena", "n_agents", "n_experiments", "seed", "robot", "format_version")
+
+
+def _check_same_data(ds: Any, recorded: dict[str, Any], out: Path) -> None:
+    """ConfigError unless ``ds`` holds the dataset ``recorded`` in checkpoint ``out``."""
+    have = ds.identity()
+    diff = [f"{k} {have.get(k)!r} (trained on {recorded.get(k)!r})" for k in _DATA_IDENTITY
+            if k in recorded and have.get(k) != recorded.get(k)]
+    if diff:
+        raise ConfigError(f"--resume: {ds.path} is not the dataset {out} was trained on: "
+                          + "; ".join(diff))
 
 
 def _subset(rng: np.random.Generator, size: int, keep: int | None) -> np.ndarray | None:
@@ -201,6 +226,7 @@ def _only(ex: Any, keep: Any) -> Any:
 
 
 def handle_train(args: argparse.Namespace) -> int:
+    from scn_mujoco.training.checkpoint import read_metadata
     from scn_mujoco.training.train import TrainData, train
     from scn_mujoco.training.train_config import TrainConfig
     from scn_mujoco.training.windows import WindowSpec
@@ -225,9 +251,8 @@ def handle_train(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-steps must be a positive integer, got {args.max_steps}")
     if args.threads is not None and not 1 <= args.threads <= 1024:
         raise ConfigError(f"--threads must be an integer from 1 to 1024, got {args.threads}")
-    if args.save_every is not None and not (math.isfinite(args.save_every)
-                                            and args.save_every > 0):
-        raise ConfigError(f"--save-every must be a positive number of seconds, got "
+    if not (math.isfinite(args.save_every) and args.save_every >= 0):
+        raise ConfigError(f"--save-every must be a number of seconds >= 0, got "
                           f"{args.save_every}")
     if args.max_train_s is not None and not (math.isfinite(args.max_train_s)
                                              and args.max_train_s > 0):
@@ -235,7 +260,6 @@ def handle_train(args: argparse.Namespace) -> int:
                           f"{args.max_train_s}")
     o = _resolve_options(args, out)
     if args.resume:
-        from scn_mujoco.training.checkpoint import read_metadata
         from scn_mujoco.training.train_config import TrainState
 
         state = TrainState.from_dict(read_metadata(out)["training"].get("state"),
@@ -251,7 +275,10 @@ def handle_train(args: argparse.Namespace) -> int:
     data = []
     t0 = time.perf_counter()
     rng = np.random.default_rng(o["seed"])
-    for ds in _open(o["dataset"], o["agents"]):
+    trained_on = read_metadata(out).get("datasets", []) if args.resume else []
+    for i, ds in enumerate(_open(o["dataset"], o["agents"])):
+        if args.resume and i < len(trained_on):
+            _check_same_data(ds, trained_on[i], out)
         if o["explored_only"] and ds.explore == 0:
             raise ConfigError(f"--explored-only: {ds.path} was made without exploration "
                               "(`dataset generate --explore P`)")
@@ -296,7 +323,7 @@ def handle_train(args: argparse.Namespace) -> int:
         ds.close()
     print(f"examples loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     result = train(data, config, out_path=out, resume_from=out if args.resume else None,
-                   max_steps=args.max_steps, save_every_s=args.save_every,
+                   max_steps=args.max_steps, save_every_s=args.save_every or None,
                    num_threads=args.threads or os.cpu_count(), record=o,
                    max_train_s=args.max_train_s)
     print(f"trained {result.epochs} epochs, {result.steps} steps ({result.stopped}); final loss"
@@ -321,8 +348,9 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     windows = WindowSpec(stride=args.stride, last=args.windows)
     with_action = not args.no_action
     path = args.checkpoint or default_checkpoint_path(args.agents, with_action=with_action)
-    model, meta = load_checkpoint(path, expect_n=args.agents,
-                                  expect_action=None if args.checkpoint else with_action)
+    # --no-action names a context model; without it --checkpoint may be either kind
+    model, meta = load_checkpoint(path, expect_n=args.agents, expect_action=False
+                                  if args.no_action else (None if args.checkpoint else True))
     with_action = bool(meta["with_action"])
     context_model = context_path = None
     if with_action and (args.context_checkpoint or not args.checkpoint):

@@ -14,7 +14,7 @@ from scn_mujoco.errors import ConfigError, ScenarioError
 from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
 from scn_mujoco.outputs import RunOutputs
-from scn_mujoco.policies import policy_help
+from scn_mujoco.policies import parse_policies, policy_help, policy_spec
 from scn_mujoco.scenarios import MIN_SEPARATION, capacity
 from scn_mujoco.trajectory import ARRIVAL_RULES, Trajectory
 from scn_mujoco.validation import (
@@ -79,6 +79,11 @@ def run_config(args: argparse.Namespace) -> RunConfig:
         raise ScenarioError(f"{args.agents} agents do not fit in the {arena.name}: at"
                             f" {MIN_SEPARATION:g} m apart its start curve holds {room} (--agents)")
     check_steps(args.max_steps, args.agents)
+    if args.checkpoint is not None:
+        names = parse_policies(policies_from_text(args.policy), args.agents)
+        if not any(policy_spec(n).needs_checkpoint for n in names):
+            raise ConfigError(f"--checkpoint is read by policies that need a model (scn); "
+                              f"--policy {args.policy} has none")
     return RunConfig(
         arena=args.arena,
         n_agents=args.agents,
@@ -145,6 +150,9 @@ def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
     wall = time.perf_counter() - t0
     metrics = episode_metrics(traj)
     metrics["wall_time_s"] = wall
+    model = _model_used(episode)
+    if model is not None:
+        metrics["checkpoint"] = model
     written = []
     if video is not None and video_path:
         from scn_mujoco.render import write_video
@@ -162,6 +170,22 @@ def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
     if not quiet:
         _summary(traj, metrics, wall, out, written)
     return traj, metrics
+
+
+def _model_used(episode: Episode) -> dict | None:
+    """The predictor the episode's model-reading policies loaded: its path and sha256."""
+    if not any(policy_spec(n).needs_checkpoint for n in episode.names):
+        return None
+    from scn_mujoco.training.checkpoint import (
+        checkpoint_paths,
+        default_checkpoint_path,
+        sha256_file,
+    )
+
+    given = episode.config.checkpoint
+    path = (checkpoint_paths(given)[0] if given is not None
+            else default_checkpoint_path(episode.config.n_agents))
+    return {"path": str(path), "sha256": sha256_file(path)}
 
 
 def _summary(traj: Trajectory, metrics: dict, wall: float, out: Path, extra: list) -> None:

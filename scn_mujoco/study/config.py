@@ -74,6 +74,9 @@ class StudyConfig:
 
     def validate(self) -> None:
         """Raise ConfigError on any invalid field (nothing is written)."""
+        if self.checkpoint_dir is not None and not Path(self.checkpoint_dir).is_dir():
+            raise ConfigError(f"--checkpoint-dir {self.checkpoint_dir} is not a folder (it holds"
+                              " scn_n{n}_action and scn_n{n}_context checkpoints)")
         if self.arena not in ARENAS:
             raise ConfigError(f"unknown arena {self.arena!r}; choose one of: {', '.join(ARENAS)}")
         if not self.agents:
@@ -180,10 +183,12 @@ def check_checkpoints(cfg: StudyConfig) -> dict[str, Any]:
     def ident(path: Path, n: int, action: bool) -> dict[str, str]:
         kind = "SCN (action)" if action else "evaluation (context-only)"
         if not path.is_file():
-            raise CheckpointError(
-                f"no {kind} model for n={n} agents: {path} does not exist (train one with"
-                " `scn-mujoco train` or pass --checkpoint-dir)"
-            )
+            hint = ("--checkpoint-dir needs scn_n{n}_action and scn_n{n}_context for each n of "
+                    "--agents and scn_n{n-1}_context for its reduced scenes; see the README"
+                    if cfg.checkpoint_dir is not None else
+                    "train one with `scn-mujoco train` or pass --checkpoint-dir")
+            raise CheckpointError(f"no {kind} model for n={n} agents: {path} does not exist "
+                                  f"({hint})")
         load_checkpoint(path, expect_n=n, expect_action=action)
         return {"file": _shown_path(path), "sha256": str(read_metadata(path)["weights_sha256"])}
 
