@@ -343,7 +343,8 @@ def test_run_metrics_name_the_model_the_planner_read(tmp_path: Path) -> None:
                        "o"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     used = json.loads((tmp_path / "o" / "metrics.json").read_text())["checkpoint"]
-    shipped = Path(__file__).resolve().parents[1] / "assets" / "models" / "scn_n2_action.safetensors"
+    models = Path(__file__).resolve().parents[1] / "assets" / "models"
+    shipped = models / "scn_n2_action.safetensors"
     assert Path(used["path"]).resolve() == shipped
     assert used["sha256"] == hashlib.sha256(shipped.read_bytes()).hexdigest()
 
