@@ -74,8 +74,10 @@ class StudyConfig:
 
     def validate(self) -> None:
         """Raise ConfigError on any invalid field (nothing is written)."""
-        if self.checkpoint_dir is not None and not Path(self.checkpoint_dir).is_dir():
-            raise ConfigError(f"--checkpoint-dir {self.checkpoint_dir} is not a folder (it holds"
+        # a file is refused here; a missing folder by check_checkpoints, naming the first model
+        folder = None if self.checkpoint_dir is None else Path(self.checkpoint_dir)
+        if folder is not None and folder.exists() and not folder.is_dir():
+            raise ConfigError(f"--checkpoint-dir {folder} is not a folder (it holds"
                               " scn_n{n}_action and scn_n{n}_context checkpoints)")
         if self.arena not in ARENAS:
             raise ConfigError(f"unknown arena {self.arena!r}; choose one of: {', '.join(ARENAS)}")
