@@ -104,7 +104,8 @@ def test_accuracy_report_names_its_protocol_and_the_action_information(
     out = tmp_path / "r.json"
     assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--checkpoint",
                  str(act), "--context-checkpoint", str(ctx), "--stride", "4", "--windows",
-                 "padded", "--spread-windows", "3", "--json", str(out)]) == 0
+                 "padded", "--spread-windows", "3", "--json", str(out), "--markdown",
+                 str(tmp_path / "r.md")]) == 0
     rep = json.loads(out.read_text())
     assert rep["windows"] == {"stride": 4, "first": 3, "last": "padded"}
     r = rep["datasets"]["X_C,2"]
@@ -112,6 +113,9 @@ def test_accuracy_report_names_its_protocol_and_the_action_information(
     assert np.isfinite(r["info_gain_nats"]) and r["entropy_spread_nats"] >= 0
     assert r["entropy_spread_windows"] == 3
     assert "windows stride 4, padded" in capsys.readouterr().out
+    md = (tmp_path / "r.md").read_text()  # the markdown names both models and the gain
+    assert f"checkpoint {act}" in md and f"context model {ctx}" in md
+    assert f"info_gain_nats {r['info_gain_nats']:.3f}" in md
 
 
 def test_evaluate_reports_the_information_gain_on_explored_windows(

@@ -387,22 +387,27 @@ def handle_evaluate(args: argparse.Namespace) -> int:
         reports[key] = r
         ds.close()
     text = format_tables(reports)
-    print(f"checkpoint {path} ({'P(tau | M, a)' if with_action else 'P(tau | M)'}),"
-          f" {args.split} split, windows {windows.name}")
-    print(text)
+    head = (f"checkpoint {path} ({'P(tau | M, a)' if with_action else 'P(tau | M)'})"
+            + (f", context model {context_path}" if context_path else "")
+            + f", {args.split} split, windows {windows.name}")
+    info = []  # the information figures, on stdout and in the markdown alike
     for name, r in reports.items():
         extra = [f"{k} {r[k]:.3f}" for k in ("mean_log_prob_nats", "info_gain_nats",
                                                "info_gain_explored_nats", "entropy_spread_nats")
                  if r.get(k) is not None]
         if extra:
-            print(f"{name}: " + ", ".join(extra))
+            info.append(f"{name}: " + ", ".join(extra))
+    print(head)
+    print(text)
+    if info:
+        print("\n".join(info))
     if args.json:
         _write(Path(args.json), json.dumps(
             {"checkpoint": str(path), "context_checkpoint": context_path and str(context_path),
              "split": args.split, "windows": windows.to_dict(), "datasets": reports}, indent=2))
     if args.markdown:
-        _write(Path(args.markdown), f"Windows: {windows.name} (first T = {windows.first}).\n\n"
-               + text + "\n")
+        _write(Path(args.markdown), f"{head} (first T = {windows.first}).\n\n" + text
+               + "".join(f"\n- {line}" for line in info) + "\n")
     return 0
 
 
