@@ -413,8 +413,10 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
         s.restore_rng()
     model.train()
     last_save = time.perf_counter()
+    # a resumed epoch's bar starts where it stopped (batch s.batch of len(batches))
     bar = tqdm(batches[s.batch:], desc=f"epoch {s.epoch + 1}/{c.epochs}", file=sys.stderr,
-               disable=not progress, leave=False, dynamic_ncols=True)
+               disable=not progress, leave=False, dynamic_ncols=True, initial=s.batch,
+               total=len(batches))
     try:
         for parts in bar:
             if (max_steps is not None and s.steps >= max_steps) or (
