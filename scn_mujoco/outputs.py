@@ -20,7 +20,7 @@ from pathlib import Path
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.locking import output_lock
 from scn_mujoco.validation import (
-    check_distinct_outputs,
+    check_distinct,
     check_output_dir,
     check_output_file,
     check_path_text,
@@ -66,9 +66,9 @@ class RunOutputs:
             target = self.out / name
             if target.is_dir():
                 raise ConfigError(f"{self.out_option} {self.out}: {target} is a folder")
-        check_distinct_outputs({"--video": self.video, "--rerun": self.rerun,
-                                f"{self.out_option} trajectory": self.out / "trajectory.npz",
-                                f"{self.out_option} metrics": self.out / "metrics.json"})
+        check_distinct([("--video", self.video), ("--rerun", self.rerun),
+                        (f"{self.out_option} trajectory", self.out / "trajectory.npz"),
+                        (f"{self.out_option} metrics", self.out / "metrics.json")])
         if not self.overwrite:
             held = [p for p in self.files() if p.exists()]
             if held:

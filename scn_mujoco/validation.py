@@ -266,11 +266,6 @@ def check_output_file(path: str | Path, option: str, *, suffixes: tuple[str, ...
     return p
 
 
-def check_distinct_outputs(paths: dict[str, str | Path | None]) -> None:
-    """Raise ConfigError if two output options name the same file."""
-    check_distinct(paths.items())
-
-
 def check_distinct(pairs: Iterable[tuple[str, str | Path | None]]) -> None:
     """Raise ConfigError if two (option, path) pairs name the same file (links resolved)."""
     seen: dict[str, str] = {}

@@ -55,6 +55,8 @@ FORMAT_VERSION = 1
 T_MAX = int(round(TIME_LIMIT / DT)) + 1
 TEST_FRACTION = 0.2
 SPLITS = ("train", "test", "all")
+#: What identifies a dataset's content (besides its name and path), in checkpoints and reports.
+IDENTITY_KEYS = ("arena", "n_agents", "n_experiments", "seed", "robot", "format_version")
 #: Experiments read per block by :meth:`Dataset.examples`.
 READ_BLOCK = 1024
 
@@ -356,8 +358,8 @@ class Dataset:
 
     def identity(self) -> dict[str, Any]:
         """JSON-ready identity of the data (for checkpoints and reports)."""
-        keys = ("arena", "n_agents", "n_experiments", "seed", "robot", "format_version")
-        return {"name": self.name, "path": str(self.path), **{k: self.attrs[k] for k in keys}}
+        return {"name": self.name, "path": str(self.path),
+                **{k: self.attrs[k] for k in IDENTITY_KEYS}}
 
     # --- lifetime ----------------------------------------------------------------------------
     def close(self) -> None:

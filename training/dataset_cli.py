@@ -150,7 +150,7 @@ def _info(args: argparse.Namespace) -> int:
 def _path(text: str) -> Path:
     """An argparse type: a path by :func:`~scn_mujoco.validation.check_path_text`'s rule."""
     try:
-        check_path_text(text, "--out")
-    except ConfigError:
-        raise argparse.ArgumentTypeError("must not be empty") from None
+        check_path_text(text, "the path")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return Path(text)

@@ -16,6 +16,7 @@ import numpy as np
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.validation import check_distinct, check_output_file, check_path_text
 
+from .dataset import IDENTITY_KEYS
 from .features import ACTION_FEATURES
 from .windows import LAST_RULES
 
@@ -159,8 +160,10 @@ def _check_train_options(o: dict[str, Any]) -> None:
         _check_agents(o["agents"])
 
 
-def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    """The run's options: from the checkpoint on --resume (explicit ones must agree)."""
+def _resolve_options(args: argparse.Namespace, out: Path, meta: dict[str, Any] | None
+                     ) -> dict[str, Any]:
+    """The run's options: from the checkpoint on --resume (``meta``, its metadata; explicit
+    ones must agree)."""
     given = {k: getattr(args, k) for k in TRAIN_OPTIONS}
     if given["dataset"]:
         check_distinct(("--dataset", p) for p in given["dataset"])  # would count twice
@@ -171,9 +174,8 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             raise ConfigError("train needs --agents and at least one --dataset")
         return {k: (TRAIN_OPTIONS[k] if v is None else v) for k, v in given.items()}
     from scn_mujoco.errors import CheckpointError
-    from scn_mujoco.training.checkpoint import read_metadata
 
-    recorded = read_metadata(out).get("training", {}).get("options")
+    recorded = (meta or {}).get("training", {}).get("options")
     if isinstance(recorded, dict):
         recorded = {**{k: TRAIN_OPTIONS[k] for k in LATER_OPTIONS}, **recorded}
     if not isinstance(recorded, dict) or set(recorded) != set(TRAIN_OPTIONS):
@@ -199,14 +201,10 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     return opts
 
 
-#: What a resumed run's datasets must share with those the checkpoint was trained on.
-_DATA_IDENTITY = ("arena", "n_agents", "n_experiments", "seed", "robot", "format_version")
-
-
 def _check_same_data(ds: Any, recorded: dict[str, Any], out: Path) -> None:
     """ConfigError unless ``ds`` holds the dataset ``recorded`` in checkpoint ``out``."""
     have = ds.identity()
-    diff = [f"{k} {have.get(k)!r} (trained on {recorded.get(k)!r})" for k in _DATA_IDENTITY
+    diff = [f"{k} {have.get(k)!r} (trained on {recorded.get(k)!r})" for k in IDENTITY_KEYS
             if k in recorded and have.get(k) != recorded.get(k)]
     if diff:
         raise ConfigError(f"--resume: {ds.path} is not the dataset {out} was trained on: "
@@ -226,7 +224,7 @@ def _only(ex: Any, keep: Any) -> Any:
 
 
 def handle_train(args: argparse.Namespace) -> int:
-    from scn_mujoco.training.checkpoint import read_metadata
+    from scn_mujoco.training.checkpoint import checkpoint_paths, read_metadata
     from scn_mujoco.training.train import TrainData, train
     from scn_mujoco.training.train_config import TrainConfig
     from scn_mujoco.training.windows import WindowSpec
@@ -239,8 +237,6 @@ def handle_train(args: argparse.Namespace) -> int:
     if out.exists() and not args.resume:
         raise ConfigError(f"{out} exists; pass --resume to continue it or choose another --out")
     if not args.resume:  # a new checkpoint also writes NAME.json and NAME.optim.safetensors
-        from scn_mujoco.training.checkpoint import checkpoint_paths
-
         for side in checkpoint_paths(out)[1:]:
             if side.exists() or side.is_symlink():
                 raise ConfigError(f"{side} exists and a new checkpoint at {out} would replace "
@@ -258,12 +254,12 @@ def handle_train(args: argparse.Namespace) -> int:
                                              and args.max_train_s > 0):
         raise ConfigError(f"--max-train-s must be a positive number of seconds, got "
                           f"{args.max_train_s}")
-    o = _resolve_options(args, out)
-    if args.resume:
+    meta = read_metadata(out) if args.resume else None  # (verified once: sha256 of the weights)
+    o = _resolve_options(args, out, meta)
+    if meta is not None:
         from scn_mujoco.training.train_config import TrainState
 
-        state = TrainState.from_dict(read_metadata(out)["training"].get("state"),
-                                     f"checkpoint {out}")
+        state = TrainState.from_dict(meta["training"].get("state"), f"checkpoint {out}")
         if state.finished(o["epochs"]):  # before any data is loaded; the file stays as it is
             print(f"{out}: finished ({state.epoch} epochs, {state.steps} steps); nothing to train")
             return 0
@@ -275,9 +271,9 @@ def handle_train(args: argparse.Namespace) -> int:
     data = []
     t0 = time.perf_counter()
     rng = np.random.default_rng(o["seed"])
-    trained_on = read_metadata(out).get("datasets", []) if args.resume else []
+    trained_on = meta.get("datasets", []) if meta is not None else []
     for i, ds in enumerate(_open(o["dataset"], o["agents"])):
-        if args.resume and i < len(trained_on):
+        if i < len(trained_on):
             _check_same_data(ds, trained_on[i], out)
         if o["explored_only"] and ds.explore == 0:
             raise ConfigError(f"--explored-only: {ds.path} was made without exploration "

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from scn_mujoco.commands.run import execute_episode, video_options
+from scn_mujoco.commands.run import DEFAULT_VIDEO_SIZE, execute_episode, video_options
 from scn_mujoco.config import DEMO_POLICIES, RunConfig, demo_config, policies_from_text
 from scn_mujoco.episode import build_episode
 from scn_mujoco.outputs import RunOutputs
@@ -31,7 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=DEMO_OUT, help=f"output directory (default ./{DEMO_OUT})")
     p.add_argument("--seed", type=seed, default=0,
                    help="scenario seed, an integer in [0, 2**63) (default 0)")
-    p.add_argument("--size", default="640x480", help="video size WxH (default 640x480)")
+    p.add_argument("--size", default=DEFAULT_VIDEO_SIZE,
+                   help=f"video size WxH (default {DEFAULT_VIDEO_SIZE})")
     p.add_argument("--fps", type=positive_int, default=None,
                    help="video frames per second (default 25, at most 120; playback is real"
                         " time)")

@@ -26,6 +26,9 @@ from scn_mujoco.validation import (
     seed,
 )
 
+#: Video size of ``run --video`` and ``demo`` when ``--size`` is not given.
+DEFAULT_VIDEO_SIZE = "640x480"
+
 
 def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -> None:
     p.add_argument("--arena", default="atrium", help=f"one of {', '.join(ARENAS)}")
@@ -54,7 +57,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, policy_default: str) -
                    help="video frames per second (default 25, at most 120; playback is real"
                         " time, positions interpolated between the 0.2 s control steps)")
     p.add_argument("--size", default=None, help="video size WxH, each 16..4096 and even"
-                   " (default 640x480)")
+                   f" (default {DEFAULT_VIDEO_SIZE})")
     p.add_argument("--rerun", default=None, help="write a rerun recording (.rrd) to this path")
 
 
@@ -104,13 +107,15 @@ def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
         given = [f"--{k}" for k in ("camera", "fps", "size") if getattr(args, k) is not None]
         if given:
             raise ConfigError(f"{', '.join(given)} shape the video: add --video PATH.mp4")
-    video = _video_options(args) if args.video else None
+    video = video_options(args.size, args.fps, args.camera) if args.video else None
     return build_episode(config), video  # (build_episode checks that the robots fit)
 
 
-def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
-    """Validated video options (``--size WxH``, ``--fps``, ``--camera``); checks the GL platform."""
-    w, h = parse_size(size)
+def video_options(size: str | None, fps: int | None, camera: str | None = None) -> dict:
+    """Validated video options (``--size WxH``, ``--fps``, ``--camera``; None: the default
+    640x480, 25 fps, top camera); checks the GL platform."""
+    w, h = parse_size(DEFAULT_VIDEO_SIZE if size is None else size)
+    camera = "top" if camera is None else camera
     if fps is not None and fps <= 0:
         raise ConfigError(f"--fps must be positive, got {fps}")
     check_fps(fps)
@@ -119,10 +124,6 @@ def video_options(size: str, fps: int | None, camera: str = "top") -> dict:
     check_gl()
     return {"width": w, "height": h, "camera": camera, "fps": fps}
 
-
-def _video_options(args: argparse.Namespace) -> dict:
-    return video_options("640x480" if args.size is None else args.size, args.fps,
-                         "top" if args.camera is None else args.camera)
 
 
 def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tuple[Trajectory, dict]:
