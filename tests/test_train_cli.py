@@ -118,6 +118,37 @@ def test_accuracy_report_names_its_protocol_and_the_action_information(
     assert f"info_gain_nats {r['info_gain_nats']:.3f}" in md
 
 
+def test_evaluate_shows_stage_bars_and_its_gain_equals_the_direct_computation(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    import json
+
+    from scn_mujoco.training.checkpoint import load_checkpoint
+    from scn_mujoco.training.information import info_gain_nats
+
+    act, ctx = tmp_path / "a.safetensors", tmp_path / "c.safetensors"
+    assert _train(tiny, act, "--epochs", "1") == 0
+    assert _train(tiny, ctx, "--epochs", "1", "--no-action") == 0
+    capsys.readouterr()
+    args = ["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--checkpoint",
+            str(act), "--context-checkpoint", str(ctx), "--spread-windows", "2"]
+    out = tmp_path / "r.json"
+    assert main([*args, "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    for stage in ("accuracy", "log P", "context log P", "entropy spread"):
+        assert f"X_C,2 {stage}" in err, err
+    quiet = tmp_path / "q.json"
+    assert main([*args, "--json", str(quiet), "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""
+    r = json.loads(out.read_text())["datasets"]["X_C,2"]
+    assert json.loads(quiet.read_text())["datasets"]["X_C,2"] == r
+    with open_dataset(tiny) as ds:
+        ex = ds.examples("test")
+    a, _ = load_checkpoint(act)
+    c, _ = load_checkpoint(ctx)
+    want = info_gain_nats(a, c, ex.inputs, ex.inputs[:, :4], ex.tokens)
+    assert r["info_gain_nats"] == want  # the reused action log P changes no bit
+
+
 def test_evaluate_reports_the_information_gain_on_explored_windows(
         tiny: Path, tmp_path: Path):
     import json

@@ -16,7 +16,7 @@ checked exactly without a model.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -31,12 +31,18 @@ _EVENT = re.compile(r"tau(\d+)")
 
 
 def predict_tokens(
-    model: TopologyPredictor, inputs: np.ndarray, batch_size: int = 50_000
+    model: TopologyPredictor, inputs: np.ndarray, batch_size: int = 50_000,
+    progress: Callable[[int], object] | None = None,
 ) -> np.ndarray:
-    """Greedy predictions (N, K) int8 signed tokens for inputs (N, T, 2n+1), in batches."""
-    out = [
-        model.predict_tokens(inputs[s : s + batch_size]) for s in range(0, len(inputs), batch_size)
-    ]
+    """Greedy predictions (N, K) int8 signed tokens for inputs (N, T, 2n+1), in batches.
+
+    ``progress`` is called with each batch's window count.
+    """
+    out = []
+    for s in range(0, len(inputs), batch_size):
+        out.append(model.predict_tokens(inputs[s : s + batch_size]))
+        if progress is not None:
+            progress(len(out[-1]))
     if not out:
         return np.zeros((0, model.K), dtype=np.int8)
     return np.concatenate(out, axis=0)
@@ -82,15 +88,16 @@ def accuracy_tables(pred_tokens: np.ndarray, true_tokens: np.ndarray, n: int) ->
 
 
 def accuracy_report(
-    model: TopologyPredictor, inputs: np.ndarray, tokens: np.ndarray, batch_size: int = 50_000
+    model: TopologyPredictor, inputs: np.ndarray, tokens: np.ndarray, batch_size: int = 50_000,
+    progress: Callable[[int], object] | None = None,
 ) -> Report:
     """Greedy-prediction accuracy of a model on (inputs (N, T, F), tokens (N, K)).
 
-    See :func:`accuracy_tables` for the keys.
+    See :func:`accuracy_tables` for the keys; ``progress`` as in :func:`predict_tokens`.
     """
     if len(inputs) != len(tokens):
         raise DatasetError(f"{len(inputs)} inputs but {len(tokens)} token rows")
-    pred = predict_tokens(model, inputs, batch_size=batch_size)
+    pred = predict_tokens(model, inputs, batch_size=batch_size, progress=progress)
     return accuracy_tables(pred, np.asarray(tokens), model.n)
 
 

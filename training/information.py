@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from scn_mujoco.errors import DatasetError
@@ -20,8 +22,12 @@ from .features import POSITION_SCALE, build_inputs
 from .model import TopologyPredictor, entropy
 
 
+#: Called with the number of windows just done (a progress bar's ``update``).
+Progress = Callable[[int], object] | None
+
+
 def mean_log_prob(model: TopologyPredictor, inputs: np.ndarray, tokens: np.ndarray,
-                  batch_size: int = 50_000) -> float:
+                  batch_size: int = 50_000, progress: Progress = None) -> float:
     """Mean log P(tokens | inputs) [nats] over examples (N, T, F) / (N, K), float64 sum."""
     if len(inputs) != len(tokens) or len(inputs) == 0:
         raise DatasetError(f"{len(inputs)} inputs and {len(tokens)} token rows (need N > 0)")
@@ -29,23 +35,26 @@ def mean_log_prob(model: TopologyPredictor, inputs: np.ndarray, tokens: np.ndarr
     for s in range(0, len(inputs), batch_size):
         total += float(model.log_prob(inputs[s : s + batch_size],
                                       tokens[s : s + batch_size]).astype(np.float64).sum())
+        if progress is not None:
+            progress(min(batch_size, len(inputs) - s))
     return total / len(inputs)
 
 
 def info_gain_nats(action_model: TopologyPredictor, context_model: TopologyPredictor,
                    action_inputs: np.ndarray, context_inputs: np.ndarray, tokens: np.ndarray,
-                   batch_size: int = 50_000) -> float:
+                   batch_size: int = 50_000, progress: Progress = None) -> float:
     """Mean log P(tau | M, a) - mean log P(tau | M) [nats] on the same N windows.
 
     Args:
         action_inputs: (N, T_p + T_f, 2n+1); context_inputs: (N, T_p, 2n+1), the same windows.
         tokens: (N, K) the true words.
+        progress: called with each batch's window count, twice per window (both models).
     """
     if len(action_inputs) != len(context_inputs):
         raise DatasetError(f"{len(action_inputs)} action windows but {len(context_inputs)} "
                            "context windows")
-    return (mean_log_prob(action_model, action_inputs, tokens, batch_size)
-            - mean_log_prob(context_model, context_inputs, tokens, batch_size))
+    return (mean_log_prob(action_model, action_inputs, tokens, batch_size, progress)
+            - mean_log_prob(context_model, context_inputs, tokens, batch_size, progress))
 
 
 def candidate_actions_local(position: np.ndarray, goal_distance: np.ndarray) -> np.ndarray:
@@ -66,7 +75,8 @@ def candidate_actions_local(position: np.ndarray, goal_distance: np.ndarray) -> 
 
 
 def entropy_spreads(model: TopologyPredictor, context_inputs: np.ndarray,
-                    goal_distance: np.ndarray, words: list) -> np.ndarray:
+                    goal_distance: np.ndarray, words: list,
+                    progress: Progress = None) -> np.ndarray:
     """(N,) max - min over the planner's candidate actions of H(P(tau | M, a)) [nats].
 
     Args:
@@ -74,6 +84,7 @@ def entropy_spreads(model: TopologyPredictor, context_inputs: np.ndarray,
         context_inputs: (N, T_p, 2n+1) context features (as built by ``build_inputs``).
         goal_distance: (N,) [m] distance from each window's agent start to its destination.
         words: every braid word of length <= K (``topologies(n, K)``).
+        progress: called with 1 after each window.
     """
     N, T_p, F = context_inputs.shape
     n = (F - 1) // 2
@@ -86,4 +97,6 @@ def entropy_spreads(model: TopologyPredictor, context_inputs: np.ndarray,
         ctx = np.broadcast_to(context[j], (A, T_p, n, 2))
         H = entropy(model.topology_distribution(build_inputs(ctx, actions[j]), words))
         out[j] = float(np.max(H) - np.min(H))
+        if progress is not None:
+            progress(1)
     return out

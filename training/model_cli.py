@@ -8,6 +8,8 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -116,6 +118,7 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                         "(default 1,000; 0: skip)")
     e.add_argument("--json", default=None, help="write the report as JSON here")
     e.add_argument("--markdown", default=None, help="write the tables as markdown here")
+    e.add_argument("--no-progress", action="store_true", help="no progress bars")
     e.set_defaults(func=handle_evaluate)
 
 
@@ -356,27 +359,38 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     reports = {}
     for ds in _open(args.dataset, args.agents):
         ex = ds.examples(args.split, with_action=with_action, windows=windows)
-        r = accuracy_report(model, ex.inputs, ex.tokens)
+        with _bar(f"{ds.name} accuracy", len(ex), args.no_progress) as step:
+            r = accuracy_report(model, ex.inputs, ex.tokens, progress=step)
         r["windows"] = windows.to_dict()
-        r["mean_log_prob_nats"] = mean_log_prob(model, ex.inputs, ex.tokens) if len(ex) else None
+        r["mean_log_prob_nats"] = None
+        if len(ex):
+            with _bar(f"{ds.name} log P", len(ex), args.no_progress) as step:
+                r["mean_log_prob_nats"] = mean_log_prob(model, ex.inputs, ex.tokens,
+                                                        progress=step)
         if with_action and len(ex):
             ctx = ex.inputs[:, : model.config.T_p]
             if context_model is not None:
-                r["info_gain_nats"] = info_gain_nats(model, context_model, ex.inputs, ctx,
-                                                     ex.tokens)
+                # info_gain_nats, with the action model's mean log P above reused
+                with _bar(f"{ds.name} context log P", len(ex), args.no_progress) as step:
+                    r["info_gain_nats"] = r["mean_log_prob_nats"] - mean_log_prob(
+                        context_model, ctx, ex.tokens, progress=step)
                 explored = ds.explored(ex)
                 if explored.any():  # a dataset made with --explore: its counterfactual windows
                     r["explored_windows"] = int(explored.sum())
-                    r["info_gain_explored_nats"] = info_gain_nats(
-                        model, context_model, ex.inputs[explored], ctx[explored],
-                        ex.tokens[explored])
+                    with _bar(f"{ds.name} explored windows", 2 * int(explored.sum()),
+                              args.no_progress) as step:
+                        r["info_gain_explored_nats"] = info_gain_nats(
+                            model, context_model, ex.inputs[explored], ctx[explored],
+                            ex.tokens[explored], progress=step)
             if args.spread_windows:
                 pick = np.random.default_rng(0).permutation(len(ex))[: args.spread_windows]
                 pick.sort()
                 dist = np.linalg.norm(ds.goals[ex.experiment[pick], ex.agent[pick]]
                                       - ds.starts[ex.experiment[pick], ex.agent[pick]], axis=1)
-                spread = entropy_spreads(model, ctx[pick], dist,
-                                         topologies(args.agents, model.config.K))
+                with _bar(f"{ds.name} entropy spread", pick.size, args.no_progress) as step:
+                    spread = entropy_spreads(model, ctx[pick], dist,
+                                             topologies(args.agents, model.config.K),
+                                             progress=step)
                 r["entropy_spread_nats"] = float(np.median(spread))
                 r["entropy_spread_windows"] = int(pick.size)
         key = ds.name if ds.name not in reports else f"{ds.name} ({ds.path})"  # two X_C,4 files
@@ -405,6 +419,16 @@ def handle_evaluate(args: argparse.Namespace) -> int:
         _write(Path(args.markdown), f"{head} (first T = {windows.first}).\n\n" + text
                + "".join(f"\n- {line}" for line in info) + "\n")
     return 0
+
+
+@contextmanager
+def _bar(desc: str, total: int, off: bool) -> Iterator[Callable[[int], object]]:
+    """A tqdm bar on stderr for one stage of ``model evaluate``; yields its ``update``."""
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=desc, unit="window", file=sys.stderr, leave=False,
+              disable=off, dynamic_ncols=True) as bar:
+        yield bar.update
 
 
 def _write(path: Path, text: str) -> None:
