@@ -3,7 +3,8 @@
 The contract (README, "Robot model contract"):
 
 * the file's ``<worldbody>`` holds exactly one top-level body, the **base**;
-* the base has a slide joint along x, a slide joint along y and a hinge about z (names free);
+* the base (not rotated) has a slide joint along x, a slide joint along y and, after both, a
+  hinge about z (names free);
 * ``<actuator>`` entries drive the two slides (``motor``, ``velocity`` or ``position``
   types); a hinge actuator is optional;
 * geoms with non-zero contype/conaffinity form the footprint.
@@ -111,7 +112,8 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
     if base.name is None:
         raise RobotContractError(f"{where}: the base body needs a name")
     slide_x = slide_y = hinge = None
-    for joint in base.get_children("joint"):
+    joints = list(base.get_children("joint"))
+    for joint in joints:
         jtype = joint.type or "hinge"
         axis = _axis(joint)
         if jtype == "slide" and abs(axis[0]) > 0.999:
@@ -129,10 +131,20 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
         if j is None
     ]
     if missing:
-        raise RobotContractError(f"{where}: base body {base.name!r} has no {', no '.join(missing)}")
+        found = ", ".join(f"{j.name or '(unnamed)'}: {j.type or 'hinge'} along "
+                          f"({', '.join(f'{a:.3g}' for a in _axis(j))})" for j in joints)
+        raise RobotContractError(f"{where}: base body {base.name!r} has no {', no '.join(missing)}"
+                                 f" (its joints: {found or 'none'})")
     for j in (slide_x, slide_y, hinge):
         if j.name is None:
             raise RobotContractError(f"{where}: planar joints need names")
+    if joints.index(hinge) < max(joints.index(slide_x), joints.index(slide_y)):
+        # MuJoCo composes a body's joints in order: a slide after the hinge slides along the
+        # turned heading, not along world x or y.
+        raise RobotContractError(
+            f"{where}: the hinge {hinge.name!r} must come after both slides in base body "
+            f"{base.name!r} (a slide after the hinge moves along the robot's heading, not the "
+            "world's x or y)")
     kinds: dict[str, str] = {}
     for act in root.actuator.all_children():
         joint = act.joint
@@ -159,6 +171,12 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     body_id = model.body(base.name).id
+    if abs(abs(float(model.body_quat[body_id, 0])) - 1.0) > 1e-9:
+        # its joint axes are in its own frame: a turned base slides off world x and y
+        raise RobotContractError(
+            f"{where}: base body {base.name!r} is rotated (quat "
+            f"{np.round(model.body_quat[body_id], 4).tolist()}); its slide axes would point off "
+            "the world's x and y: leave the base unrotated and rotate its geoms instead")
     collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     geoms = np.flatnonzero(collide & (model.geom_bodyid != 0))
     if geoms.size == 0:

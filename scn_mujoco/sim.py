@@ -375,9 +375,9 @@ class Simulator:
         """Hand a command to the driver; ``who`` starts any error ("policy 'x' returned")."""
         w = self.world
         if isinstance(cmd, PlanarForce):
-            self.driver.apply_forces(agents, _checked(who, cmd, agents), w.dt)
+            self.driver.apply_forces(agents, checked_command(who, cmd, agents), w.dt)
         elif isinstance(cmd, PlanarVelocity):
-            vel = _checked(who, cmd, agents)
+            vel = checked_command(who, cmd, agents)
             q = w.data.qpos[w.index.qpos[agents]]
             targets = np.stack(
                 [self._velocity_controller(a).joint_velocities(q[j], vel[j], w.dt)
@@ -418,7 +418,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return v
 
 
-def _checked(who: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
+def checked_command(who: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
     """A command as a float array of shape (m, 3) or (m, 2), finite; ConfigError starting with
     ``who`` otherwise ("policy 'x' returned": a plug-in's mistake is not the simulator's)."""
     velocity = isinstance(cmd, PlanarVelocity)

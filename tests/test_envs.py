@@ -99,6 +99,12 @@ def test_a_policy_protocol_planner_drives_the_robot() -> None:
     v = np.array([0.3, -0.5, 0.0])
     np.testing.assert_allclose(env.runner.command(0, env.action_for(
         type(cmd)(v)), env.max_speed).velocity, v, atol=1e-6)
+    # and refuses what `run` refuses: another agent count, another width, NaN
+    for bad, word in ((np.ones((2, 3)), r"shape \(2, 3\) for 1 agent"),
+                      (np.ones((1, 5)), r"shape \(1, 5\)"),
+                      (np.array([np.nan, 0.0, 0.0]), "NaN")):
+        with pytest.raises(ConfigError, match=f"action_for got a PlanarVelocity .*{word}"):
+            env.action_for(type(cmd)(bad))
 
 
 def test_time_limit_truncates() -> None:

@@ -53,6 +53,26 @@ BROKEN = {
         robot_xml('\n      <freejoint name="free"/>' + GEOM, actuators=""),
         r"planar joints, not a freejoint",
     ),
+    "hinge_about_y": (
+        robot_xml(PLANAR.replace('name="jy" type="slide" axis="0 1 0"',
+                                 'name="jy" type="hinge" axis="0 1 0"') + GEOM),
+        r"has no slide joint along y \(its joints: jx: slide along \(1, 0, 0\), jy: hinge along"
+        r" \(0, 1, 0\), jz: hinge along \(0, 0, 1\)\)",
+    ),
+    "hinge_first": (
+        robot_xml('\n      <joint name="jz" type="hinge" axis="0 0 1"/>'
+                  + PLANAR.replace('<joint name="jz" type="hinge" axis="0 0 1"/>', "") + GEOM),
+        r"the hinge 'jz' must come after both slides",
+    ),
+    "hinge_between": (
+        robot_xml(PLANAR.replace('<joint name="jx" type="slide" axis="1 0 0"/>', "")
+                  + '\n      <joint name="jx" type="slide" axis="1 0 0"/>' + GEOM),
+        r"the hinge 'jz' must come after both slides",
+    ),
+    "rotated_base": (
+        robot_xml(PLANAR + GEOM).replace('pos="0 0 0.15"', 'pos="0 0 0.15" euler="0 0 45"'),
+        r"base body 'base' is rotated \(quat \[0.9239, 0.0, 0.0, 0.3827\]\)",
+    ),
     "malformed_xml": (
         robot_xml(PLANAR + GEOM).replace("</worldbody>", "</worldbod>"),
         r"is not valid MJCF",

@@ -43,6 +43,10 @@ from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
 from scn_mujoco.episode import Episode, build_episode, make_scenario
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
+from scn_mujoco.sim import checked_command
+
+#: The robot under test is agent 0.
+_ROBOT = np.array([0])
 
 #: Nominal policy of a learning agent: never asked (its command is the action), it only names
 #: the agent in recordings and gives it a velocity controller.
@@ -287,7 +291,7 @@ class CrowdNavEnv(gymnasium.Env):
         if not isinstance(command, PlanarVelocity):
             raise ConfigError(f"the robot takes velocity commands (PlanarVelocity), got"
                               f" {type(command).__name__}")
-        v = np.asarray(command.velocity, dtype=np.float64).reshape(-1)[:2]
+        v = checked_command("action_for got", command, _ROBOT)[0, :2]  # shape, finite
         local = self.runner.frames[0].rotation @ v / self.max_speed
         return np.clip(local, -1.0, 1.0).astype(np.float32)
 
