@@ -22,6 +22,7 @@ width) is :func:`check_fits`, called where the arena is known.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from importlib import resources
 from pathlib import Path
 
@@ -54,6 +55,8 @@ class RobotSpec:
         footprint_radius: radius of the smallest disc about the base origin holding every
             collision geom in the plane [m].
         footprint_geoms: names of the collision geoms.
+        digest: sha256 (hex) of the model as dm_control.mjcf writes it, assets included: two
+            paths to one file share it, an edited file gets another (datasets record it).
     """
 
     name: str
@@ -64,6 +67,7 @@ class RobotSpec:
     mass: float
     footprint_radius: float
     footprint_geoms: tuple[str, ...]
+    digest: str = ""
 
     def mjcf_model(self) -> mjcf.RootElement:
         """A fresh MJCF element tree of the robot (one per attached copy)."""
@@ -164,10 +168,14 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
             f"{where}: slide actuators must both be motor, velocity or position, got"
             f" {kinds[slide_x.name]} and {kinds[slide_y.name]}"
         )
+    xml, assets = root.to_xml_string(), root.get_assets()
     try:
-        model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        model = mujoco.MjModel.from_xml_string(xml, assets)
     except Exception as exc:
         raise RobotContractError(f"{where}: does not compile: {exc}") from None
+    digest = hashlib.sha256(xml.encode())
+    for name in sorted(assets):
+        digest.update(name.encode() + b"\0" + assets[name])
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     body_id = model.body(base.name).id
@@ -192,6 +200,7 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
         mass=float(model.body_subtreemass[body_id]),
         footprint_radius=float(max(planar)),
         footprint_geoms=tuple(model.geom(int(g)).name for g in geoms),
+        digest=digest.hexdigest(),
     )
     if dry_run:
         _dry_run(model, spec, where)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from scn_mujoco.errors import DatasetError
+from scn_mujoco.robots import load_robot
 from scn_mujoco.topology import BraidExtractionError, braid_from_positions, to_agent_frame
 from scn_mujoco.training.dataset import T_MAX, open_dataset
 from scn_mujoco.training.dataset_cli import add_dataset_parser, info_markdown
@@ -181,6 +182,26 @@ def test_resume_refuses_other_settings(tmp_path: Path):
         with pytest.raises(DatasetError, match="other settings"):
             _make(out, other, resume=True)
     assert _sha(partial_path(out)) == before
+
+
+def test_resume_knows_the_robot_by_its_contents(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    disc = Path(__file__).resolve().parents[1] / "assets" / "robots" / "disc.xml"
+    robot = tmp_path / "mine.xml"
+    robot.write_text(disc.read_text())
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "r.h5"
+    spec = DatasetSpec("atrium", 3, 6, 11, robot="mine.xml")
+    _make(out, spec, max_chunks=1)
+    with h5py.File(partial_path(out)) as f:
+        assert f.attrs["robot_sha256"] == load_robot(robot).digest
+    before = _sha(partial_path(out))
+    robot.write_text(disc.read_text().replace('mass="20"', 'mass="40"'))  # same path, heavier
+    with pytest.raises(DatasetError, match="robot 'mine.xml' differs from the one the file was"):
+        _make(out, spec, resume=True)
+    assert _sha(partial_path(out)) == before
+    robot.write_text(disc.read_text())  # the same robot named by another path resumes
+    _make(out, DatasetSpec("atrium", 3, 6, 11, robot=str(robot)), resume=True)
+    assert out.exists() and not partial_path(out).exists()
 
 
 def test_existing_output_is_refused_and_untouched(atrium: Path, tmp_path: Path):

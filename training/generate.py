@@ -288,6 +288,7 @@ def _identity_attrs(spec: DatasetSpec, arena: Arena) -> dict[str, Any]:
         "n_experiments": spec.n_experiments,
         "seed": spec.seed,
         "robot": spec.robot,
+        "robot_sha256": _robot(spec.robot).digest,
         "dt": DT,
         "physics_timestep": PHYSICS_TIMESTEP,
         "time_limit": TIME_LIMIT,
@@ -354,7 +355,16 @@ def _fill_partial(tmp: Path, spec: DatasetSpec, arena: Arena, c: int, robot: Rob
 def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -> None:
     want = _identity_attrs(spec, arena)
     diff = []
-    for key in IDENTITY_ATTRS:
+    keys = IDENTITY_ATTRS
+    made_with = f.attrs.get("robot_sha256")  # absent in files made before it was recorded
+    if made_with is not None:  # the robot is its contents: compare those, not how it was named
+        made_with = made_with.decode() if isinstance(made_with, bytes) else str(made_with)
+        keys = tuple(k for k in keys if k != "robot")
+        if made_with != want["robot_sha256"]:
+            diff.append(f"robot {spec.robot!r} differs from the one the file was made with "
+                        f"({f.attrs.get('robot')!r}, sha256 {made_with[:12]}, now "
+                        f"{want['robot_sha256'][:12]})")
+    for key in keys:
         have = f.attrs.get(key, IDENTITY_DEFAULTS.get(key))
         have = have.decode() if isinstance(have, bytes) else have
         have = have.item() if isinstance(have, np.generic) else have
@@ -452,6 +462,7 @@ def generate_dataset(
     """
     path = Path(path)
     workers = (os.cpu_count() or 1) if workers is None else workers
+    _robot.cache_clear()  # a robot file edited since an earlier call is read afresh
     check_generation(path, spec, workers, chunk_size, max_chunks)
     if backend is not None:
         backend.preflight()
