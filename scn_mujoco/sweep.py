@@ -19,6 +19,7 @@ A suite file has up to four tables, every other top-level key is refused::
     experiments = 20000
     seed = 1
     out = "datasets/atrium_4.h5" # relative to the sweep's --out
+    robot = "disc"               # optional: a shipped robot or an MJCF file (checked on load)
 
 The keys of ``[study]`` and ``[grid]`` are the options of ``scn-mujoco evaluate`` in this build
 (``max_steps`` is ``--max-steps``; a list value becomes a comma-separated one; ``true``/``false``
@@ -229,6 +230,16 @@ def _dataset(i: int, entry: Any) -> DatasetEntry:
     if entry["arena"] not in ARENAS:
         raise ConfigError(f"{where}.arena: unknown arena {entry['arena']!r}; choose one of: "
                           f"{', '.join(ARENAS)}")
+    if "robot" in entry:  # the contract and the fit, before --dry-run says the suite is fine
+        from scn_mujoco.arenas import make_arena
+        from scn_mujoco.errors import RobotContractError
+        from scn_mujoco.robots import check_fits, load_robot
+        from scn_mujoco.scenarios import MIN_SEPARATION
+
+        try:
+            check_fits(load_robot(entry["robot"]), make_arena(entry["arena"]), MIN_SEPARATION)
+        except (RobotContractError, ConfigError) as exc:
+            raise ConfigError(f"{where}.robot: {exc}") from None
     return DatasetEntry(**entry)
 
 

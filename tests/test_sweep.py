@@ -201,6 +201,8 @@ MALFORMED = [
     ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"./a.h5\"\n"
      "[[datasets]]\narena = \"hallway\"\nagents = 3\nexperiments = 4\nout = \"a.h5\"\n",
      "datasets: two entries write the same out path"),
+    ("[[datasets]]\narena = \"atrium\"\nagents = 3\nexperiments = 4\nout = \"a.h5\"\n"
+     "robot = \"no_such_robot.xml\"\n", "datasets[0].robot: "),
     ("[study]\nagents = 2\n", "--agents values must be at least 3"),
     ("", "grid: the suite declares no cells and no datasets"),
 ]
@@ -215,6 +217,21 @@ def test_malformed_suite_is_one_line_exit_2(text: str, needle: str, tmp_path: Pa
     code, stdout, err = _cli(["sweep", str(suite), "--out", str(out)], capsys)
     assert code == 2 and err.count("\n") == 1 and err.startswith("scn-mujoco: error: ")
     assert needle in err and str(suite) in err
+    assert not out.exists()
+
+
+def test_dry_run_refuses_a_dataset_robot_that_does_not_fit(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]):
+    disc = Path(__file__).resolve().parents[1] / "assets" / "robots" / "disc.xml"
+    big = tmp_path / "big.xml"
+    big.write_text(disc.read_text().replace('size="0.25 0.15"', 'size="0.9 0.15"'))
+    suite = tmp_path / "s.toml"
+    suite.write_text(f"[[datasets]]\narena = \"hallway\"\nagents = 3\nexperiments = 4\n"
+                     f"out = \"a.h5\"\nrobot = \"{big}\"\n")
+    out = tmp_path / "out"
+    code, _, err = _cli(["sweep", str(suite), "--out", str(out), "--dry-run"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "datasets[0].robot: " in err and "footprint" in err, err
     assert not out.exists()
 
 
