@@ -396,6 +396,37 @@ def test_straight_control_alone_in_the_hallway_needs_no_scn_model(
     assert "[leave, n=3, STRAIGHT]" in stdout
 
 
+def test_agent_1_drives_the_users_robot_among_the_crowds_robots(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from scn_mujoco.robots import load_robot
+
+    disc = Path(__file__).resolve().parents[1] / "assets" / "robots" / "disc.xml"
+    mine = tmp_path / "mine.xml"
+    mine.write_text(disc.read_text().replace('size="0.25 0.15"', 'size="0.3 0.15"'))
+    models = _save_models(tmp_path / "ctx", (N - 1, N), action=False)
+    out = tmp_path / "mine"
+    args = _args(out, models, "--robot", str(mine))
+    args[args.index("--scenarios") + 1] = "1"
+    args[args.index("--planner") + 1] = "straight"
+    code, _, err = _cli(args, capsys)
+    assert code == 0, err
+    config = json.loads((out / "config.json").read_text())
+    assert config["robot"] == str(mine) and config["crowd_robot"] == "disc"
+    assert config["robot_sha256"] == load_robot(mine).digest != load_robot("disc").digest
+    assert f"robot {mine} (agent #1), crowd robot disc" in (out / "report.md").read_text()
+    with np.load(next(out.glob("runs/leave/n3/*.npz")), allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    prefixes = [k[: -len("seed")] for k in arrays if k.endswith(".seed")]
+    assert len(prefixes) == 3  # the all-crowd scene, the reduced one, the straight planner's
+    for key in prefixes:  # agent #1 is the user's robot wherever it takes part
+        traj = Trajectory.from_arrays(arrays, key)
+        want = [0.25] * (N - 1) if len(traj.radii) == N - 1 else [0.3] + [0.25] * (N - 1)
+        np.testing.assert_allclose(traj.radii, want, atol=1e-6, err_msg=key)
+    mine.write_text(disc.read_text())  # the same path, another robot: no resume
+    code, _, err = _cli(args, capsys)
+    assert code == 2 and "robot_sha256" in err, err
+
+
 def test_lambda_sweep_names_its_planners_and_draws_its_figure(
         checkpoints: Path, tmp_path: Path) -> None:
     out = tmp_path / "sweep"

@@ -23,7 +23,8 @@ def _crossing(rule: str, crosser: str) -> Trajectory:
     scenario = dataclasses.replace(base, starts=np.array([[-1.5, 0.0], [-5.0, 0.15]]),
                                    goals=np.array([[0.0, 0.0], [5.0, 0.15]]))
     task = ScenarioTask(arena="hallway", n=2, index=0, seed=0, max_steps=80, robot="disc",
-                        arrival=rule, crowd="sf", planners=(), checkpoint="", path="")
+                        crowd_robot="disc", arrival=rule, crowd="sf", planners=(), checkpoint="",
+                        path="")
     return _run(task, scenario, ["straight", crosser])
 
 

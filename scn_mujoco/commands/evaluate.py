@@ -56,6 +56,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         " leave)")
     p.add_argument("--crowd", default="sf",
                    help="policy of the measured agents #2..#n: sf or orca (default sf)")
+    p.add_argument("--robot", default="disc",
+                   help="agent #1's robot (the planners under test, and agent #1 of the"
+                        " all-crowd baseline): a shipped robot (disc, square) or an MJCF file"
+                        " that follows the robot contract (default disc)")
+    p.add_argument("--crowd-robot", default="disc",
+                   help="the robot of agents #2..#n (default disc)")
     p.add_argument("--variation", default="none",
                    help="scenario variation: none (the paper's set-up, default) or dataset (the"
                         " training datasets' Gaussian offsets and parameter spreads)")

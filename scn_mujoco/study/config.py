@@ -1,7 +1,7 @@
 """What determines a study, its checkpoints, and the output folder's ``config.json``.
 
-A study is determined by (arena, agent counts, number of scenarios, seed, time limit, robot, the
-crowd policy, the planners under test with their options, the arrival rules) and the SCN models
+A study is determined by (arena, agent counts, number of scenarios, seed, time limit, the robots
+(agent #1's and the crowd's, by their contents' sha256), the crowd policy, the planners under test with their options, the arrival rules) and the SCN models
 it runs (identified by their sha256). ``config.json`` records these; a rerun into the same
 folder resumes only when they agree, and a non-empty folder without a ``config.json`` is refused
 (it is not a study of this program). The context-only evaluation models are only used for the
@@ -32,8 +32,12 @@ CONFIG_NAME = "config.json"
 IDENTITY_KEYS = (
     "format", "format_version", "arena", "agents", "scenarios", "seed", "max_steps", "robot",
     "dt", "physics_timestep", "goal_radius", "scn_checkpoints", "crowd", "planners", "arrivals",
-    "variation",
+    "variation", "crowd_robot",
 )
+#: What config.json files made before a key existed hold implicitly.
+IDENTITY_DEFAULTS = {"crowd_robot": "disc"}
+#: The robots' identity in files that record it (compared instead of their names).
+ROBOT_KEYS = ("robot_sha256", "crowd_robot_sha256")
 #: Scenario variations of a study: ``none`` (the paper's set-up: starts on the start curve,
 #: destinations opposite, the paper's social-force parameters) or ``dataset`` (the training
 #: datasets' Gaussian offsets and parameter spreads, ``scenarios.Variation()``).
@@ -52,7 +56,9 @@ class StudyConfig:
         scenarios: scenarios per agent count (1..1000).
         seed: study seed (>= 0).
         max_steps: time limit [control steps of dt = 0.2 s].
-        robot: robot of every agent (shipped name).
+        robot: agent #1's robot, in every condition it takes part in (the planners under test
+            and the all-crowd baseline): a shipped name or an MJCF file.
+        crowd_robot: the robot of agents #2..#n.
         checkpoint_dir: folder holding ``scn_n{n}_action`` and ``scn_n{n}_context`` checkpoints.
         planners: the planners under test for agent #1 (default: SCN at lambda = 0.6).
         arrivals: arrival rules, each ``leave`` or ``stay``; every condition runs under each.
@@ -66,6 +72,7 @@ class StudyConfig:
     seed: int
     max_steps: int = int(round(TIME_LIMIT / DT))
     robot: str = "disc"
+    crowd_robot: str = "disc"
     checkpoint_dir: Path | None = None
     planners: tuple[PlannerSpec, ...] = (PlannerSpec("scn", 0.6),)
     arrivals: tuple[str, ...] = ("leave",)
@@ -111,6 +118,20 @@ class StudyConfig:
             raise ConfigError(f"unknown --variation {self.variation!r}; choose one of:"
                               f" {', '.join(VARIATIONS)}")
         check_policies(self)
+        self.robot_digests()
+
+    def robot_digests(self) -> dict[str, str]:
+        """Load both robots (the contract and the fit to the arena are checked): their sha256."""
+        from scn_mujoco.arenas import make_arena
+        from scn_mujoco.robots import check_fits, load_robot
+        from scn_mujoco.scenarios import MIN_SEPARATION
+
+        out = {}
+        for key, name in (("robot", self.robot), ("crowd_robot", self.crowd_robot)):
+            spec = load_robot(name)
+            check_fits(spec, make_arena(self.arena), MIN_SEPARATION)
+            out[key] = spec.digest
+        return out
 
     @property
     def uses_scn(self) -> bool:
@@ -225,6 +246,8 @@ def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, An
         "seed": cfg.seed,
         "max_steps": cfg.max_steps,
         "robot": cfg.robot,
+        "crowd_robot": cfg.crowd_robot,
+        **{f"{k}_sha256": v for k, v in cfg.robot_digests().items()},
         "dt": DT,
         "physics_timestep": PHYSICS_TIMESTEP,
         "goal_radius": GOAL_RADIUS,
@@ -281,7 +304,10 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
             raise ConfigError(f"{cfg_path} is unreadable ({exc}); use another --out") from None
         if not isinstance(old, dict):
             raise ConfigError(f"{cfg_path} is not a study configuration; use another --out")
-        diff = [k for k in IDENTITY_KEYS if old.get(k) != record.get(k)]
+        keys = IDENTITY_KEYS
+        if "robot_sha256" in old:  # the robots are their contents, not the paths naming them
+            keys = (*(k for k in keys if k not in ("robot", "crowd_robot")), *ROBOT_KEYS)
+        diff = [k for k in keys if old.get(k, IDENTITY_DEFAULTS.get(k)) != record.get(k)]
         if diff:
             shown = ", ".join(f"{k} {_brief(old.get(k))} there, {_brief(record.get(k))} now"
                               for k in diff)

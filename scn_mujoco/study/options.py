@@ -27,6 +27,8 @@ def config_from_args(args: argparse.Namespace):
         arrivals=arrivals,
         crowd=args.crowd.strip().lower(),
         variation=args.variation.strip().lower(),
+        robot=args.robot,
+        crowd_robot=args.crowd_robot,
     )
     cfg.validate()
     return cfg

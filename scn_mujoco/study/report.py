@@ -223,6 +223,12 @@ def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
     return lines + [""]
 
 
+def _crowd_robot(cfg: Mapping[str, Any]) -> str:
+    """", crowd robot X" when the crowd's robot is not agent #1's (studies before it: none)."""
+    other = cfg.get("crowd_robot", cfg["robot"])
+    return "" if other == cfg["robot"] else f" (agent #1), crowd robot {other}"
+
+
 def render_markdown(report: Mapping[str, Any], figures: Mapping[str, str]) -> str:
     """report.md: models, definitions, and per cell the claims, tables and figures."""
     cfg = report["config"]
@@ -232,7 +238,7 @@ def render_markdown(report: Mapping[str, Any], figures: Mapping[str, str]) -> st
         "",
         f"Arena **{cfg['arena']}**, agents {cfg['agents']}, {cfg['scenarios']} scenarios each,"
         f" seed {cfg['seed']}, time limit {cfg['max_steps']} steps of {cfg['dt']} s, robot"
-        f" {cfg['robot']}, crowd `{cfg['crowd']}`, scenario variation"
+        f" {cfg['robot']}{_crowd_robot(cfg)}, crowd `{cfg['crowd']}`, scenario variation"
         f" `{cfg.get('variation', 'none')}`, planners under test: {planners}; arrival"
         f" rules: {', '.join(cfg['arrivals'])}.",
         "",

@@ -45,7 +45,8 @@ class ScenarioTask:
         index: scenario number s (0-based).
         seed: the study seed (the scenario seed is derived from (seed, n, index)).
         max_steps: time limit [control steps].
-        robot: robot name of every agent.
+        robot: agent #1's robot (name or MJCF file).
+        crowd_robot: the robot of agents #2..#n.
         arrival: arrival rule, ``leave`` or ``stay``.
         crowd: the crowd policy (``sf`` or ``orca``).
         variation: the scenario variation, ``none`` or ``dataset``.
@@ -60,6 +61,7 @@ class ScenarioTask:
     seed: int
     max_steps: int
     robot: str
+    crowd_robot: str
     arrival: str
     crowd: str
     planners: tuple[PlannerSpec, ...]
@@ -77,8 +79,9 @@ def result_path(out: Path, n: int, index: int, arrival: str = "leave") -> Path:
 
 
 def _run(task: ScenarioTask, scenario: Any, names: list[str],
-         planner: PlannerSpec | None = None) -> Trajectory:
-    """One episode of ``scenario`` with these policy names, through ``build_episode``."""
+         planner: PlannerSpec | None = None, first: bool = True) -> Trajectory:
+    """One episode of ``scenario`` with these policy names, through ``build_episode``;
+    ``first``: the scene holds agent #1 (its first agent gets ``task.robot``)."""
     from scn_mujoco.config import RunConfig
     from scn_mujoco.episode import build_episode
     from scn_mujoco.scenarios import Variation
@@ -86,7 +89,8 @@ def _run(task: ScenarioTask, scenario: Any, names: list[str],
     m = scenario.n_agents
     options = {planner.name: planner.options()} if planner and planner.options() else {}
     cfg = RunConfig(arena=task.arena, n_agents=m, policies=tuple(names),
-                    robots=(task.robot,) * m, seed=int(scenario.seed),
+                    robots=((task.robot,) if first else (task.crowd_robot,))
+                    + (task.crowd_robot,) * (m - 1), seed=int(scenario.seed),
                     variation=Variation.none(), max_steps=task.max_steps,
                     checkpoint=task.checkpoint or None, arrival=task.arrival, options=options)
     return build_episode(cfg, scenario=scenario, reuse_world=True).run()
@@ -122,7 +126,8 @@ def simulate_scenario(task: ScenarioTask) -> tuple[dict[str, Trajectory], dict[s
         if cond.role == "full":
             out[cond.key] = _run(task, scenario, [crowd] * task.n)
         elif cond.role == "reduced":
-            out[cond.key] = _run(task, scenario.without(0), [crowd] * (task.n - 1))
+            out[cond.key] = _run(task, scenario.without(0), [crowd] * (task.n - 1),
+                                 first=False)
         else:
             assert cond.planner is not None
             out[cond.key] = _run(task, scenario, [cond.planner.name] + [crowd] * (task.n - 1),
