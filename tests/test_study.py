@@ -321,6 +321,8 @@ def test_refuses_a_folder_of_another_study(study: Path, checkpoints: Path, tmp_p
         (["--crowd", "zombies"], "unknown crowd"),
         (["--efficiency", "feet"], "--efficiency"),
         (["--variation", "wild"], "--variation"),
+        (["--robot", "no_such_robot.xml"], "no_such_robot.xml"),
+        (["--crowd-robot", "no_such_robot.xml"], "no_such_robot.xml"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(change: list[str], needle: str, checkpoints: Path,
@@ -331,6 +333,27 @@ def test_bad_input_exits_2_with_one_line(change: list[str], needle: str, checkpo
     assert code == 2
     assert err.count("\n") == 1 and needle in err, err
     assert not out.exists()
+
+
+def test_a_planner_failing_at_once_leaves_no_study_behind(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "nan_planner.py").write_text(
+        "import numpy as np\nfrom scn_mujoco import PlanarVelocity\n\n"
+        "class NaN:\n    name = 'nan'\n\n    def act(self, obs, agents):\n"
+        "        return PlanarVelocity(np.full((len(agents), 3), np.nan))\n\n\n"
+        "def make(scenario, agents, robots, options):\n    return NaN()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    models = _save_models(tmp_path / "ctx", (N - 1, N), action=False)
+    for out in (tmp_path / "new", tmp_path / "empty"):
+        if out.name == "empty":
+            out.mkdir()
+        args = _args(out, models)
+        args[args.index("--planner") + 1] = "nan_planner:make"
+        code, _, err = _cli(args, capsys)
+        assert code == 2 and "NaN" in err and err.count("\n") == 1, err
+        assert (out.exists() and not any(out.iterdir())) if out.name == "empty" else \
+            not out.exists()
 
 
 def test_missing_checkpoint_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

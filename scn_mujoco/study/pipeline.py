@@ -113,7 +113,32 @@ def run_study(
     out = Path(out)
     checkpoints = check_checkpoints(cfg)
     record = config_record(cfg, checkpoints)
-    prepare_out_dir(out, record)
-    run = run_tasks(study_tasks(cfg, out), workers, progress=progress, backend=backend)
+    existed = out.exists()
+    resumed = prepare_out_dir(out, record)
+    try:
+        run = run_tasks(study_tasks(cfg, out), workers, progress=progress, backend=backend)
+    except BaseException:
+        if not resumed:
+            _discard_empty_study(out, existed)
+        raise
     report = make_report(cfg, out, record, workers=workers, progress=progress)
     return {**report, "run": run}
+
+
+def _discard_empty_study(out: Path, existed: bool) -> None:
+    """Remove what a new study wrote when it failed before its first result (a planner that
+    raises or returns NaN at once): its config.json and empty folders, and ``out`` itself when
+    this run made it. A study with any result is left to resume."""
+    from .config import CONFIG_NAME
+
+    files = [p for p in out.rglob("*") if not p.is_dir()]
+    if any(p.name != CONFIG_NAME and not (p.name.startswith(".") and p.name.endswith(".tmp"))
+           for p in files):
+        return
+    for p in files:
+        p.unlink(missing_ok=True)
+    for d in sorted((p for p in out.rglob("*") if p.is_dir()), key=lambda p: len(p.parts),
+                    reverse=True):
+        d.rmdir()
+    if not existed:
+        out.rmdir()
