@@ -110,6 +110,9 @@ def test_experiment_names_follow_the_paper() -> None:
     assert Condition("agent", PlannerSpec("scn", 0.2)).name(4) == "1SCN[lambda=0.2]v3SF"
     assert Condition("agent", PlannerSpec("scn", 0.6)).name(4, "orca") == "1SCNv3ORCA"
     assert PlannerSpec("examples.my_planner:make").label == "MY_PLANNER"
+    assert PlannerSpec("plugs.steer:steer").label == "STEER"  # two factories of one module
+    assert [PlannerSpec(f"plugs.steer:{f}").label for f in ("left", "right")] == [
+        "STEER_LEFT", "STEER_RIGHT"]
     assert PlannerSpec("scn", 0.6, "action_lengths").label == "SCN[E/L]"
     assert measured_agents("full", 4).tolist() == [1, 2, 3]
     assert measured_agents("playback", 4).tolist() == [0, 1, 2]

@@ -69,7 +69,11 @@ class PlannerSpec:
             if self.efficiency != "metres":
                 tags.append("E/L")
             return "SCN" + (f"[{','.join(tags)}]" if tags else "")
-        base = self.name.split(":", 1)[0].rsplit(".", 1)[-1] if ":" in self.name else self.name
+        base = self.name
+        if ":" in self.name:  # pkg.module:factory -> MODULE, or MODULE_FACTORY for another
+            module, factory = self.name.split(":", 1)  # factory than make (or the module's name)
+            module = module.rsplit(".", 1)[-1]
+            base = module if factory in ("make", module) else f"{module}_{factory}"
         return re.sub(r"[^A-Za-z0-9_]", "_", base).upper()
 
     @property
