@@ -3,18 +3,24 @@
 They were recorded before the run assembly was refactored (RunConfig / build_episode, the shared
 Recorder, the policy registry); ``tests/test_reference.py`` checks that the current code still
 produces them bit for bit. Regenerate only on purpose (a deliberate change of the physics or a
-policy), with ``python tests/reference_runs.py``. The two SCN references were re-recorded
+policy), with ``python tests/reference_runs.py``. Bit for bit holds on one platform only (see
+:func:`platform_key`): ``python tests/reference_runs.py --platform`` records a machine's own
+references beside them, from a commit whose code gave the originals. The two SCN references were re-recorded
 (and only they) when the shipped n = 4 checkpoints were retrained (issue 11): they depend on the
 model's weights.
 """
 
 from __future__ import annotations
 
+import hashlib
+import sys
 from pathlib import Path
 
 import numpy as np
 
 DATA = Path(__file__).resolve().parent / "data"
+#: References recorded on other platforms: ``PLATFORMS / platform_key() / reference_*.npz``.
+PLATFORMS = DATA / "platforms"
 
 #: name -> (arena, policies, seed, max_steps) of the Simulator runs.
 EPISODES: dict[str, tuple[str, str, int, int | None]] = {
@@ -73,12 +79,46 @@ def run_batch_arrays() -> dict[str, np.ndarray]:
     return out
 
 
-def main() -> None:
-    DATA.mkdir(exist_ok=True)
+def platform_key() -> str:
+    """12 hex digits naming how this machine rounds the floating-point primitives the runs use.
+
+    numpy's ``exp`` (and the other elementwise functions) take CPU-specific SIMD paths (AVX-512
+    machines round some results differently from AVX2 ones), and numba compiles for the host
+    CPU, so the same code gives trajectories that agree to ~1e-15 at first and then drift apart
+    chaotically. Two machines with the same key computed these primitives bit for bit alike.
+    """
+    from scn_mujoco.training._lstm_kernel import tanh_array
+
+    x = np.linspace(-60.0, 8.0, 200_003)
+    z = x[::-1] * 0.37 + 1j * np.sin(x * 1.3)
+    h = hashlib.sha256()
+    for part in (np.exp(x), np.exp(z), np.abs(z), np.sin(x), np.cos(x), np.arctan2(x, x[::-1]),
+                 np.hypot(x, 3.0), np.log1p(np.abs(x))):
+        h.update(np.ascontiguousarray(part).tobytes())
+    f32 = (x / 7.0).astype(np.float32)
+    out = np.empty_like(f32)
+    tanh_array(f32, out)
+    h.update(out.tobytes())
+    return h.hexdigest()[:12]
+
+
+def write_references(folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
     for name in EPISODES:
-        np.savez_compressed(DATA / f"reference_{name}.npz", **run_episode_arrays(name))
-    np.savez_compressed(DATA / "reference_batch_atrium3.npz", **run_batch_arrays())
+        np.savez_compressed(folder / f"reference_{name}.npz", **run_episode_arrays(name))
+    np.savez_compressed(folder / "reference_batch_atrium3.npz", **run_batch_arrays())
+
+
+def main(argv: list[str]) -> None:
+    """``python tests/reference_runs.py``: re-record the references (on purpose only);
+    ``--platform``: record this machine's own under ``data/platforms/<platform_key()>``."""
+    if argv == ["--platform"]:
+        write_references(PLATFORMS / platform_key())
+    elif not argv:
+        write_references(DATA)
+    else:
+        raise SystemExit("usage: python tests/reference_runs.py [--platform]")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
