@@ -82,8 +82,8 @@ def run_batch_arrays() -> dict[str, np.ndarray]:
 def platform_key() -> str:
     """12 hex digits naming how this machine rounds the floating-point primitives the runs use.
 
-    numpy's ``exp`` (and the other elementwise functions) take CPU-specific SIMD paths (AVX-512
-    machines round some results differently from AVX2 ones), and numba compiles for the host
+    numpy's ``exp`` (and the other elementwise functions) take CPU-specific SIMD paths (e.g.
+    AVX-512 against AVX2) and may change between numpy versions, and numba compiles for the host
     CPU, so the same code gives trajectories that agree to ~1e-15 at first and then drift apart
     chaotically. Two machines with the same key computed these primitives bit for bit alike.
     """

@@ -20,8 +20,8 @@ from reference_runs import DATA, EPISODES, PLATFORMS, platform_key, run_batch_ar
     run_episode_arrays
 
 #: Tolerances of the cross-platform check: positions [m], velocities [m/s], contact depths [m],
-#: the planner's entropies [nats]; 5-7x the largest drift measured between an AVX-512 machine
-#: (the originals) and an AVX2 one (1.5e-3 m, 3.0e-3 m/s, 1.5e-5 m, 2.1e-3 nats).
+#: the planner's entropies [nats]; 5-7x the largest drift measured between the machine that
+#: recorded the originals and an AVX2 AMD EPYC one (1.5e-3 m, 3.0e-3 m/s, 1.5e-5 m, 2.1e-3 nats).
 CLOSE = {"positions": 1e-2, "velocities": 2e-2, "contacts": 1e-4, "extra_entropy": 1e-2,
          "extra_cost": 1e-2}
 
