@@ -206,7 +206,9 @@ def test_report_matches_a_scipy_recomputation_from_the_trajectories(
         wa, wb = ent[ka][:, 25:32].mean(axis=1), ent[kb][:, 25:32].mean(axis=1)
         w = e["window"]
         assert w["steps"] == [25, 31]
-        assert w["mean_diff"] == pytest.approx((wa - wb).mean(), abs=1e-12)
+        # entropies are float32 model outputs whose last bits depend on the batch the model saw
+        # (the study's workers score other batches than this test): as for samples.npz below
+        assert w["mean_diff"] == pytest.approx((wa - wb).mean(), abs=1e-6)
         ref = _p_or_none(sps.wilcoxon, wa, wb) if np.any(wa != wb) else None
         assert w["p_wilcoxon"] == pytest.approx(ref), key
     assert paired >= 3  # the TTD tests were exercised on real pairs
