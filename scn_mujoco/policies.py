@@ -21,6 +21,7 @@ line on the command line).
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.metadata
 import os
@@ -158,6 +159,36 @@ def policy_spec(name: str) -> PolicySpec:
         spec = _spec_from_object(key, obj, f"{key!r} ({ep.value})")
     _RESOLVED[key] = spec
     return spec
+
+
+def policy_source(name: str) -> dict[str, str | None] | None:
+    """Where a plug-in's code lives: the module defining its factory and that file's sha256.
+
+    Built-in policies give None (they are this package's code). A factory defined where there is
+    no file (an interactive session) gives ``{"module": ..., "sha256": None}``. Only the factory's
+    own module is digested, not the modules it imports.
+
+    Raises:
+        ConfigError: as :func:`policy_spec`.
+    """
+    spec = policy_spec(name)
+    key = name.strip() if ":" in name else name.strip().lower()
+    if key in BUILTINS and key not in _REGISTERED:
+        return None
+    factory = spec.factory
+    module_name = (factory.partition(":")[0] if isinstance(factory, str)
+                   else getattr(factory, "__module__", None))
+    if isinstance(factory, str):
+        _import_attribute(factory)  # imports the module
+    module = sys.modules.get(module_name or "")
+    file = getattr(module, "__file__", None)
+    digest = None
+    if file is not None:
+        try:
+            digest = hashlib.sha256(Path(file).read_bytes()).hexdigest()
+        except OSError:
+            digest = None
+    return {"module": module_name, "sha256": digest}
 
 
 def policy_help() -> str:

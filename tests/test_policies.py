@@ -199,3 +199,47 @@ def test_register_a_policy_and_pass_options() -> None:
     with pytest.raises(ConfigError, match="unknown option"):
         build_episode(RunConfig(n_agents=2, policies=("scn", "sf"),
                                 options={"scn": {"lambda": 0.2}}))
+
+
+def test_study_records_plugin_source_and_refuses_edited_code(plugin_dir: Path, tmp_path: Path,
+                                                             monkeypatch) -> None:
+    import hashlib
+    import importlib
+    import json
+
+    from scn_mujoco.policies import policy_source
+    from scn_mujoco.study.config import (
+        StudyConfig,
+        config_record,
+        policy_sources,
+        prepare_out_dir,
+    )
+    from scn_mujoco.study.experiments import PlannerSpec
+
+    import scn_mujoco.policies
+
+    monkeypatch.syspath_prepend(str(plugin_dir))
+    monkeypatch.delitem(sys.modules, "holdplug", raising=False)  # another test's copy
+    monkeypatch.setattr(scn_mujoco.policies, "_RESOLVED", {})
+    importlib.invalidate_caches()
+    module_file = plugin_dir / "holdplug" / "__init__.py"
+    assert policy_source("straight") is None and policy_source("sf") is None
+    digest = hashlib.sha256(module_file.read_bytes()).hexdigest()
+    assert policy_source("holdplug:make") == {"module": "holdplug", "sha256": digest}
+    assert policy_source("hold") == {"module": "holdplug", "sha256": digest}  # entry point
+    cfg = StudyConfig("atrium", (3,), 1, 0, planners=(PlannerSpec("holdplug:make"),
+                                                     PlannerSpec("straight")))
+    assert policy_sources(cfg) == {"holdplug:make": {"module": "holdplug", "sha256": digest}}
+    no_models = {"scn_checkpoints": {}, "context_checkpoints": {}}
+    out = tmp_path / "study"
+    assert prepare_out_dir(out, config_record(cfg, no_models)) is False
+    assert prepare_out_dir(out, config_record(cfg, no_models)) is True  # same code: resumes
+    module_file.write_text(module_file.read_text() + "\n# edited\n")
+    with pytest.raises(ConfigError, match=r"other code of the plug-in holdplug:make \(holdplug:"
+                       rf" sha256 {digest[:12]} there, [0-9a-f]{{12}} now\)"):
+        prepare_out_dir(out, config_record(cfg, no_models))
+    # a config.json written before plug-in sources were recorded still resumes
+    old = json.loads((out / "config.json").read_text())
+    del old["policy_sources"]
+    (out / "config.json").write_text(json.dumps(old))
+    assert prepare_out_dir(out, config_record(cfg, no_models)) is True

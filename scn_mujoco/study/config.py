@@ -38,6 +38,9 @@ IDENTITY_KEYS = (
 IDENTITY_DEFAULTS = {"crowd_robot": "disc"}
 #: The robots' identity in files that record it (compared instead of their names).
 ROBOT_KEYS = ("robot_sha256", "crowd_robot_sha256")
+#: The plug-ins' code (the module defining each factory, by sha256), compared when recorded: an
+#: edited plug-in does not resume into results of its earlier code.
+SOURCE_KEY = "policy_sources"
 #: Scenario variations of a study: ``none`` (the paper's set-up: starts on the start curve,
 #: destinations opposite, the paper's social-force parameters) or ``dataset`` (the training
 #: datasets' Gaussian offsets and parameter spreads, ``scenarios.Variation()``).
@@ -178,6 +181,18 @@ def check_policies(cfg: StudyConfig) -> None:
         raise ConfigError(f"--crowd {cfg.crowd} is not a crowd policy")
 
 
+def policy_sources(cfg: StudyConfig) -> dict[str, dict[str, str | None]]:
+    """The plug-ins among the planners under test and the crowd: name -> module and sha256."""
+    from scn_mujoco.policies import policy_source
+
+    out = {}
+    for name in (*(p.name for p in cfg.planners), cfg.crowd):
+        source = policy_source(name)
+        if source is not None:
+            out[name] = source
+    return out
+
+
 def parse_agents(text: str) -> tuple[int, ...]:
     """``"3,4"`` -> (3, 4); raises ConfigError on anything else."""
     message = f"--agents must be comma-separated integers like 3,4, got {text!r}"
@@ -253,6 +268,7 @@ def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, An
         "goal_radius": GOAL_RADIUS,
         "crowd": cfg.crowd,
         "planners": [p.record() for p in cfg.planners],
+        SOURCE_KEY: policy_sources(cfg),
         "arrivals": list(cfg.arrivals),
         "scn_checkpoints": {k: v["sha256"] for k, v in checkpoints["scn_checkpoints"].items()},
         "context_checkpoints": {
@@ -307,7 +323,16 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
         keys = IDENTITY_KEYS
         if "robot_sha256" in old:  # the robots are their contents, not the paths naming them
             keys = (*(k for k in keys if k not in ("robot", "crowd_robot")), *ROBOT_KEYS)
+        if SOURCE_KEY in old:
+            keys = (*keys, SOURCE_KEY)
         diff = [k for k in keys if old.get(k, IDENTITY_DEFAULTS.get(k)) != record.get(k)]
+        if diff == [SOURCE_KEY] and set(old[SOURCE_KEY]) == set(record[SOURCE_KEY]):
+            edited = ", ".join(
+                f"{k} ({v.get('module')}: sha256 {str(old[SOURCE_KEY][k].get('sha256'))[:12]}"
+                f" there, {str(v.get('sha256'))[:12]} now)"
+                for k, v in record[SOURCE_KEY].items() if v != old[SOURCE_KEY][k])
+            raise ConfigError(f"{out} holds results of other code of the plug-in {edited}; use"
+                              " another --out, or that code to resume")
         if diff:
             shown = ", ".join(f"{k} {_brief(old.get(k))} there, {_brief(record.get(k))} now"
                               for k in diff)
@@ -325,7 +350,12 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
 
 
 def _brief(value: object) -> str:
-    """A recorded setting as the user wrote it: planners by their names, lists comma-joined."""
+    """A recorded setting as the user wrote it: planners by their names, lists comma-joined,
+    plug-in sources by module and the first 12 hex digits of their sha256."""
+    if isinstance(value, dict) and all(isinstance(v, dict) and "sha256" in v
+                                       for v in value.values()):
+        return "{" + ", ".join(f"{k}: {v.get('module')} {str(v['sha256'])[:12]}"
+                               for k, v in value.items()) + "}"
     if isinstance(value, list) and all(isinstance(v, dict) and "name" in v for v in value):
         return ",".join(f"{v['name']}" + (f" (lambda {v['lam']})" if v.get("lam") is not None
                                           else "") for v in value)
