@@ -141,7 +141,7 @@ class Episode:
 def _simulator(config: RunConfig, world: World, policies: list[Policy], scenario: Scenario,
                names: list[str]) -> Simulator:
     return Simulator(world, policies, scenario, max_steps=config.steps, arrival=config.arrival,
-                     policy_names=[p.name for p in policies])
+                     policy_names=[p.name for p in policies], policy_labels=names)
 
 
 def build_episode(config: RunConfig, *, scenario: Scenario | None = None,

@@ -86,6 +86,9 @@ class Simulator:
         max_steps: time limit in control steps (default ``TIME_LIMIT / dt``).
         arrival: arrival rule, ``leave`` or ``stay`` (see the module docstring).
         policy_names: names recorded in the trajectory (default each policy's ``name``).
+        policy_labels: how errors name each agent's policy: as it was asked for (a registry
+            name or import path; default ``policy_names``), with its own ``name`` where that
+            differs.
         substep_scan: always step and scan substep by substep (the reference for the one-call
             path; same trajectory and contacts, slower).
     """
@@ -99,6 +102,7 @@ class Simulator:
         max_steps: int | None = None,
         arrival: str = "leave",
         policy_names: Sequence[str] | None = None,
+        policy_labels: Sequence[str] | None = None,
         substep_scan: bool = False,
     ) -> None:
         from scn_mujoco.constants import TIME_LIMIT
@@ -123,6 +127,13 @@ class Simulator:
         for i, p in enumerate(self.policies):
             groups.setdefault(id(p), []).append(i)
         self.groups = [(self.policies[ids[0]], np.array(ids)) for ids in groups.values()]
+        labels = self.policy_names if policy_labels is None else list(policy_labels)
+        self._returned: dict[int, str] = {}  # the start of a bad command's error, per policy
+        for p, ids in self.groups:
+            label = str(labels[int(ids[0])])
+            own = getattr(p, "name", label)
+            self._returned[id(p)] = (f"policy {label!r} returned" if own == label else
+                                     f"policy {label!r} (named {own!r}) returned")
         self.driver = ActuatorDriver(world)
         self.substep_scan = bool(substep_scan)
         self._state = np.empty(mujoco.mj_stateSize(world.model, _STATE))
@@ -281,7 +292,7 @@ class Simulator:
                 info = getattr(policy, "last_info", None)
                 if info:
                     rec.log_info(k, int(agents[0]), info)
-                self._apply(f"policy {policy.name!r} returned", cmd, active)
+                self._apply(self._returned[id(policy)], cmd, active)
         stopped = self._stopped
         if len(stopped):  # -m v / dt
             driver.apply_brakes(stopped, self._neg_mass, rec.velocities[k], dt)
@@ -350,7 +361,7 @@ class Simulator:
             info = getattr(policy, "last_info", None)
             if info:
                 self.recorder.log_info(self.k, int(agents[0]), info)
-            self._apply(f"policy {policy.name!r} returned", cmd, active)
+            self._apply(self._returned[id(policy)], cmd, active)
         for a in external:
             if not arrived[a]:
                 self._apply(f"the override for agent {a} is", overrides[int(a)], np.array([a]))

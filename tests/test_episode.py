@@ -193,6 +193,21 @@ def test_a_policys_command_is_checked_and_the_error_names_it(cmd: object, match:
             ep.step()
 
 
+def test_a_bad_command_names_the_policy_as_asked_for_and_by_its_own_name(monkeypatch) -> None:
+    from scn_mujoco import policies
+
+    for table in ("_REGISTERED", "_RESOLVED"):
+        monkeypatch.setattr(policies, table, dict(getattr(policies, table)))
+    bad = PlanarVelocity(np.full((1, 3), np.nan))
+    policies.register(policies.PolicySpec("my-planner", lambda s, a, r, o: _Returns(bad)))
+    ep = build_episode(RunConfig(n_agents=2, policies=("my-planner", "sf"), seed=1, max_steps=5))
+    ep.reset()
+    with pytest.raises(ConfigError, match=r"^policy 'my-planner' \(named 'returns'\) returned a"
+                       r" PlanarVelocity with NaN"):
+        ep.step()
+    assert ep.trajectory().policies[0] == "returns"  # the record keeps the policy's own name
+
+
 def test_observation_arrays_are_read_only_views() -> None:
     ep = build_episode(RunConfig(n_agents=3, seed=2, max_steps=10))
     ep.reset()
