@@ -55,7 +55,8 @@ def test_checkpoint_records_the_options_and_resume_equals_the_uninterrupted_run(
     assert "val_tau1[X_C,2]" in meta["training"]["state"]["history"][-1]
     assert _train(tiny, part, "--max-steps", "3") == 0
     assert read_metadata(part)["training"]["state"]["steps"] == 3
-    assert _train(tiny, part, "--resume", base=False) == 0  # every option from the checkpoint
+    # every option from the checkpoint; the device is not one of them
+    assert _train(tiny, part, "--resume", "--device", "cpu", base=False) == 0
     a, b = load_file(str(full)), load_file(str(part))
     for k in a:
         assert torch.equal(a[k], b[k]), k
@@ -74,7 +75,11 @@ def test_checkpoint_records_the_options_and_resume_equals_the_uninterrupted_run(
                                       (["--max-steps", "-1"], "--max-steps"),
                                       (["--epochs", "0"], "--epochs"),
                                       (["--batch-size", "0"], "--batch-size"),
-                                      (["--seed", "-1"], "--seed")])
+                                      (["--seed", "-1"], "--seed"),
+                                      (["--device", "tpu"], "--device"),
+                                      *([(["--device", "cuda"], "--device cuda: this machine"
+                                          " has no CUDA GPU")]
+                                        if not torch.cuda.is_available() else [])])
 def test_bad_options_are_refused_in_one_line(tiny: Path, tmp_path: Path, bad, word,
                                              capsys: pytest.CaptureFixture):
     out = tmp_path / "m.safetensors"

@@ -11,7 +11,7 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from scn_mujoco.errors import CheckpointError, DatasetError
+from scn_mujoco.errors import CheckpointError, ConfigError, DatasetError
 from scn_mujoco.topology.permutohedron import topologies
 from scn_mujoco.training.accuracy import accuracy_report, accuracy_tables, format_tables
 from scn_mujoco.training.checkpoint import (
@@ -22,7 +22,13 @@ from scn_mujoco.training.checkpoint import (
     sha256_file,
 )
 from scn_mujoco.training.model import ModelConfig, TopologyPredictor
-from scn_mujoco.training.train import TrainData, _batches, schedule_step, train
+from scn_mujoco.training.train import (
+    TrainData,
+    _batches,
+    resolve_device,
+    schedule_step,
+    train,
+)
 from scn_mujoco.training.train_config import TrainConfig
 
 K = 3
@@ -48,7 +54,7 @@ def tiny_train(tmp: Path, name: str, **kw: object):  # type: ignore[no-untyped-d
     cfg = dict(epochs=6, batch_size=100, lr=1e-2, seed=3, hidden=16)
     run = {"progress": False, "num_threads": 1}
     for k, v in kw.items():
-        (run if k in ("resume_from", "max_steps", "save_every_s") else cfg)[k] = v
+        (run if k in ("resume_from", "max_steps", "save_every_s", "device") else cfg)[k] = v
     return train([data], TrainConfig(n=2, **cfg), out_path=tmp / f"{name}.safetensors",  # type: ignore[arg-type]
                  **run)  # type: ignore[arg-type]
 
@@ -236,3 +242,39 @@ def test_resuming_a_finished_run_in_place_leaves_its_checkpoint_untouched(tmp_pa
     assert again.metrics["test"] == res.metrics["test"] and again.metrics["test"]
     more = tiny_train(tmp_path, "done", epochs=3, resume_from=res.path)  # a raised target trains
     assert more.epochs == 3 and more.steps > res.steps
+
+
+def test_device_names_are_checked_and_cpu_is_the_default_run(tmp_path: Path) -> None:
+    assert resolve_device(None) == torch.device("cpu") == resolve_device("cpu")
+    for bad in ("gpu", "cuda:x", "", "tpu"):
+        with pytest.raises(ConfigError, match="--device must be cpu, cuda or cuda:N"):
+            resolve_device(bad)
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="no CUDA GPU"):
+            resolve_device("cuda")
+    default = tiny_train(tmp_path, "default", epochs=2)
+    cpu = tiny_train(tmp_path, "cpu", epochs=2, device="cpu")
+    a, b = load_file(str(default.path)), load_file(str(cpu.path))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert cpu.metrics["device"] == "cpu"
+    assert load_checkpoint(cpu.path)[1]["metrics"]["device"] == "cpu"
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU (issue 11, item 8)")
+def test_a_gpu_trained_checkpoint_scores_on_cpu_as_on_the_gpu(tmp_path: Path) -> None:
+    full = tiny_train(tmp_path, "gpu", epochs=3, device="cuda")
+    assert full.metrics["device"].startswith("cuda")
+    model, _ = load_checkpoint(full.path, expect_n=2, expect_action=True)
+    assert model.device.type == "cpu"
+    x, t = learnable_data(2, 300, seed=7)
+    on_cpu = model.log_prob(x, t)
+    on_gpu = model.to("cuda").log_prob(x, t)
+    np.testing.assert_allclose(on_gpu, on_cpu, rtol=1e-4, atol=1e-5)
+    # a mid-epoch stop on the GPU resumes there bit for bit (its dropout RNG is recorded)
+    tiny_train(tmp_path, "part", epochs=3, max_steps=8, device="cuda")
+    resumed = tiny_train(tmp_path, "resumed", epochs=3, device="cuda",
+                         resume_from=tmp_path / "part.safetensors")
+    again = tiny_train(tmp_path, "again", epochs=3, device="cuda")
+    a, b = load_file(str(again.path)), load_file(str(resumed.path))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)

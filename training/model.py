@@ -246,8 +246,13 @@ class TopologyPredictor(nn.Module):
             inputs = constant_velocity_steps(inputs, c.T_f, c.T_p)
         return relative_action(inputs, self.n, c.T_p)
 
+    @property
+    def device(self) -> torch.device:
+        """Where the weights are (inference moves its inputs there, its outputs back to CPU)."""
+        return self.head.weight.device
+
     def _as_inputs(self, inputs: ArrayLike) -> Tensor:
-        x = torch.as_tensor(inputs, dtype=torch.float32)
+        x = torch.as_tensor(inputs, dtype=torch.float32, device=self.device)
         c = self.config
         if x.ndim != 3 or x.shape[1] != c.n_steps or x.shape[2] != c.n_features:
             kind = "context+action" if c.with_action else "context-only"
@@ -263,7 +268,7 @@ class TopologyPredictor(nn.Module):
         if w.ndim != 2 or w.shape[1] != self.K:
             raise ConfigError(f"words must have shape (B, K={self.K}), got {w.shape}")
         check_padding(w)
-        return torch.from_numpy(tokens_to_indices(w, self.n))
+        return torch.from_numpy(tokens_to_indices(w, self.n)).to(self.device)
 
     # ------------------------------------------------------------------ inference
     def log_prob(self, inputs: ArrayLike, words: ArrayLike) -> np.ndarray:
@@ -289,7 +294,7 @@ class TopologyPredictor(nn.Module):
                 logp = torch.log_softmax(self.forward(x, idx), dim=-1)
                 lp = logp.gather(-1, idx.unsqueeze(-1)).squeeze(-1)
                 lp = torch.where(loss_mask(idx), lp, torch.zeros_like(lp))
-                return lp.sum(-1).numpy()
+                return lp.sum(-1).cpu().numpy()
         finally:
             self.train(was_training)
 
@@ -297,14 +302,15 @@ class TopologyPredictor(nn.Module):
         """Greedy (argmax) decoding with e absorbing: (B, T, F) -> (B, K) int64 class indices."""
         x = self._as_inputs(inputs)
         if x.shape[0] == 0:
-            return torch.zeros((0, self.K), dtype=torch.int64)
+            return torch.zeros((0, self.K), dtype=torch.int64, device=x.device)
         was_training = self.training
         self.eval()
         try:
             with torch.inference_mode():
                 _, state = self.encoder(self.encoder_inputs(x))
-                prev = torch.full((x.shape[0], 1), self.start_index, dtype=torch.int64)
-                done = torch.zeros(x.shape[0], dtype=torch.bool)
+                prev = torch.full((x.shape[0], 1), self.start_index, dtype=torch.int64,
+                                  device=x.device)
+                done = torch.zeros(x.shape[0], dtype=torch.bool, device=x.device)
                 out = []
                 for _ in range(self.K):
                     y, state = self.decoder(self.embedding(prev), state)
@@ -319,7 +325,7 @@ class TopologyPredictor(nn.Module):
 
     def predict_tokens(self, inputs: ArrayLike) -> np.ndarray:
         """Greedy decoding: (B, T, F) -> (B, K) int8 signed tokens, 0-padded."""
-        return indices_to_tokens(self.predict_indices(inputs).numpy(), self.n)
+        return indices_to_tokens(self.predict_indices(inputs).cpu().numpy(), self.n)
 
     # ------------------------------------------------------------------ fast inference
     def topology_distribution(self, inputs: ArrayLike, topologies: Sequence[Any]) -> np.ndarray:

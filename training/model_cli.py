@@ -90,6 +90,10 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                         "SECONDS (learning curves at equal compute time; resumable)")
     t.add_argument("--no-test", action="store_true",
                    help="do not load or evaluate the test split (learning curves use validation)")
+    t.add_argument("--device", default="cpu",
+                   help="cpu (default), cuda or cuda:N: train on that GPU (model, optimizer and"
+                        " examples held there; checkpoints load on CPU); not recorded for"
+                        " --resume, which may use another")
     t.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads for this invocation (default: all cores). On a machine"
                         " shared with other jobs use 1: a 2-thread step waiting for a busy core"
@@ -257,6 +261,9 @@ def handle_train(args: argparse.Namespace) -> int:
                                              and args.max_train_s > 0):
         raise ConfigError(f"--max-train-s must be a positive number of seconds, got "
                           f"{args.max_train_s}")
+    from scn_mujoco.training.train import resolve_device
+
+    device = resolve_device(args.device)
     meta = read_metadata(out) if args.resume else None  # (verified once: sha256 of the weights)
     o = _resolve_options(args, out, meta)
     if meta is not None:
@@ -324,7 +331,7 @@ def handle_train(args: argparse.Namespace) -> int:
     result = train(data, config, out_path=out, resume_from=out if args.resume else None,
                    max_steps=args.max_steps, save_every_s=args.save_every or None,
                    num_threads=args.threads or os.cpu_count(), record=o,
-                   max_train_s=args.max_train_s)
+                   max_train_s=args.max_train_s, device=device)
     print(f"trained {result.epochs} epochs, {result.steps} steps ({result.stopped}); final loss"
           f" {result.final_loss:.4f}; checkpoint {result.path}")
     return 0

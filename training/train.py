@@ -22,6 +22,13 @@ raise :class:`~scn_mujoco.errors.TrainingError`; the bad state is never written.
 
 Examples live in memory as torch tensors for the whole run (``torch.from_numpy``: no copy); a
 batch is one ``index_select`` per dataset.
+
+Device: ``device="cuda"`` (``train --device cuda``) holds the model, its optimizer and every
+example on that GPU (n = 4 at paper scale: ~6 GB); batches, shuffling and the schedule are the
+same, the arithmetic is not (GPU kernels sum in other orders), so a GPU run is not the CPU run
+bit for bit. Checkpoints are always written from CPU copies and load on either; a mid-epoch
+resume continues bit for bit on the device that wrote it (its dropout RNG state is recorded),
+and may continue on another (then the dropout masks of that epoch's rest differ).
 """
 
 from __future__ import annotations
@@ -208,6 +215,7 @@ def train(
     num_threads: int | None = None,
     record: Mapping[str, Any] | None = None,
     max_train_s: float | None = None,
+    device: str | torch.device | None = None,
 ) -> TrainResult:
     """Train (or resume training) a topology predictor and checkpoint it after every epoch.
 
@@ -230,6 +238,8 @@ def train(
             curves at equal compute time.
         record: the options that produced the data (the CLI's), recorded in the checkpoint as
             ``meta["training"]["options"]`` for ``train --resume``.
+        device: where to train (``cpu``, the default, ``cuda`` or ``cuda:N``; see the module
+            docstring). Not part of the run's identity: a resume may use another.
 
     Returns:
         :class:`TrainResult`.
@@ -246,14 +256,41 @@ def train(
     for name, v in (("save_every_s", save_every_s), ("max_train_s", max_train_s)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise ConfigError(f"{name} must be a positive number of seconds, got {v}")
+    where = resolve_device(device)
     prev_threads = torch.get_num_threads()
     torch.set_num_threads(num_threads or os.cpu_count() or 1)
     try:
-        run = _Run(datasets, config, Path(out_path), resume_from, record)
+        run = _Run(datasets, config, Path(out_path), resume_from, record, where)
         run.max_train_s = max_train_s
         return run.run(max_steps, save_every_s, progress)
     finally:
         torch.set_num_threads(prev_threads)
+
+
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """``None``/``"cpu"`` -> CPU, ``"cuda"``/``"cuda:N"`` -> that GPU, checked to exist.
+
+    Raises:
+        ConfigError: not a device name, or a GPU this machine does not have.
+    """
+    if device is None:
+        return torch.device("cpu")
+    try:
+        where = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ConfigError(f"--device must be cpu, cuda or cuda:N, got {device!r}") from None
+    if where.type == "cpu":
+        return where
+    if where.type != "cuda":
+        raise ConfigError(f"--device must be cpu, cuda or cuda:N, got {device!r}")
+    if not torch.cuda.is_available():
+        raise ConfigError(f"--device {device}: this machine has no CUDA GPU that torch can use"
+                          " (torch.cuda.is_available() is False); train with --device cpu")
+    count = torch.cuda.device_count()
+    if where.index is not None and not 0 <= where.index < count:
+        raise ConfigError(f"--device {device}: this machine has {count} CUDA GPU(s),"
+                          f" cuda:0..cuda:{count - 1}")
+    return where if where.index is not None else torch.device("cuda", torch.cuda.current_device())
 
 
 class _Run:
@@ -261,8 +298,10 @@ class _Run:
 
     def __init__(self, datasets: Sequence[TrainData], config: TrainConfig, out_path: Path,
                  resume_from: str | os.PathLike[str] | None,
-                 record: Mapping[str, Any] | None = None) -> None:
+                 record: Mapping[str, Any] | None = None,
+                 device: torch.device = torch.device("cpu")) -> None:
         self.datasets, self.config, self.out_path = list(datasets), config, out_path
+        self.device = device
         self.record = dict(record or {})
         #: resuming the checkpoint at out_path itself (a finished one is then left untouched)
         self.in_place = (resume_from is not None
@@ -290,14 +329,16 @@ class _Run:
             self.state = TrainState(lr=config.lr)
         for d in self.datasets:
             _check_data(d, config.n, self.model.config)
+        self.model.to(device)
         self.optimizer = torch.optim.RMSprop(self.model.parameters(), lr=self.state.lr,
                                              alpha=RMSPROP_ALPHA)
         if resume_from is not None:
             load_optimizer_state(resume_from, self.optimizer)
             self._set_lr(self.state.lr)
-        xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32))
+        xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32)).to(device)
               for d in self.datasets]
-        ys = [torch.from_numpy(tokens_to_indices(d.tokens, config.n)) for d in self.datasets]
+        ys = [torch.from_numpy(tokens_to_indices(d.tokens, config.n)).to(device)
+              for d in self.datasets]
         self.data = _Data(xs, ys, [len(x) for x in xs])
         self.identities = [
             {"name": d.name, **dict(d.identity), "n_train": len(d.inputs),
@@ -321,7 +362,7 @@ class _Run:
                 "wall_s": s.wall_s, "examples_per_s": s.examples_seen / max(s.train_s, 1e-9),
                 "test": self.test_reports, "val_at_stop": self.val_reports,
                 "stopped": s.stopped,
-                "partial_epoch": s.batch > 0}
+                "partial_epoch": s.batch > 0, "device": str(self.device)}
 
     def save(self) -> None:
         """Checkpoint the current state (refused when a weight is not finite)."""
@@ -410,7 +451,7 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
     if s.batch == 0:
         torch.manual_seed(c.seed * 1_000_003 + s.epoch + 1)
     else:
-        s.restore_rng()
+        s.restore_rng(run.device)
     model.train()
     last_save = time.perf_counter()
     # a resumed epoch's bar starts where it stopped (batch s.batch of len(batches))
@@ -422,9 +463,10 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
             if (max_steps is not None and s.steps >= max_steps) or (
                 run.max_train_s is not None and s.train_s >= run.max_train_s
             ):
-                s.save_rng()
+                s.save_rng(run.device)
                 return False
             t0 = time.perf_counter()
+            parts = [p.to(run.device) for p in parts]  # (no copy on the CPU)
             x = torch.cat([run.data.xs[i].index_select(0, p) for i, p in enumerate(parts)])
             y = torch.cat([run.data.ys[i].index_select(0, p) for i, p in enumerate(parts)])
             loss, count, correct = _loss(model, x, y)
@@ -447,7 +489,7 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
             bar.set_postfix(loss=f"{s.loss_sum / max(s.count, 1):.4f}", lr=f"{s.lr:.1e}")
             if (save_every_s is not None and s.batch < len(batches)
                     and time.perf_counter() - last_save >= save_every_s):
-                s.save_rng()
+                s.save_rng(run.device)
                 s.wall_s = time.perf_counter() - t_start
                 run.save()
                 last_save = time.perf_counter()

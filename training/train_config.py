@@ -131,6 +131,8 @@ class TrainState:
         batch: batches done of the current (unfinished) epoch; loss_sum, count, correct: its
             partial sums (loss x scored tokens, scored tokens, correct tokens).
         rng: base64 torch CPU RNG state at ``batch`` (dropout), "" at an epoch boundary.
+        rng_cuda: the same of the CUDA generator of the GPU that trained (dropout there), ""
+            for CPU runs.
         history: one record per completed epoch.
     """
 
@@ -148,6 +150,7 @@ class TrainState:
     count: int = 0
     correct: int = 0
     rng: str = ""
+    rng_cuda: str = ""
     history: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -169,12 +172,25 @@ class TrainState:
         ``epochs`` epochs complete (and no epoch half done)."""
         return self.batch == 0 and (self.stopped == "lr_floor" or self.epoch >= epochs)
 
-    def save_rng(self) -> None:
-        """Record the torch CPU RNG state (mid-epoch checkpoints)."""
-        self.rng = base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode()
+    def save_rng(self, device: torch.device | None = None) -> None:
+        """Record the torch CPU RNG state, and a GPU's when training on one (mid-epoch
+        checkpoints)."""
+        self.rng = _b64(torch.get_rng_state())
+        on_gpu = device is not None and device.type == "cuda"
+        self.rng_cuda = _b64(torch.cuda.get_rng_state(device)) if on_gpu else ""
 
-    def restore_rng(self) -> None:
-        """Restore the recorded torch CPU RNG state, if any."""
+    def restore_rng(self, device: torch.device | None = None) -> None:
+        """Restore the recorded torch CPU RNG state, if any, and the GPU's when it was recorded
+        and training goes on on a GPU."""
         if self.rng:
-            raw = bytearray(base64.b64decode(self.rng))
-            torch.set_rng_state(torch.frombuffer(raw, dtype=torch.uint8).clone())
+            torch.set_rng_state(_unb64(self.rng))
+        if self.rng_cuda and device is not None and device.type == "cuda":
+            torch.cuda.set_rng_state(_unb64(self.rng_cuda), device)
+
+
+def _b64(state: torch.Tensor) -> str:
+    return base64.b64encode(state.cpu().numpy().tobytes()).decode()
+
+
+def _unb64(text: str) -> torch.Tensor:
+    return torch.frombuffer(bytearray(base64.b64decode(text)), dtype=torch.uint8).clone()
