@@ -28,9 +28,26 @@ def test_bench_train_reports_interleaved_ratios():
             assert a > 0 and b > 0 and q == pytest.approx(a / b)
         lo, med, hi = v["ratio_min_median_max"]
         assert lo <= med <= hi
+    assert r["device"] == "cpu"
     assert torch.get_num_threads() >= 1
 
 
 def test_bench_train_cli_refuses_bad_input(capsys: pytest.CaptureFixture):
     assert main(["bench", "train", "--batch", "0"]) == 2
     assert "--batch" in capsys.readouterr().err
+
+
+def test_bench_train_refuses_a_device_it_does_not_have(capsys: pytest.CaptureFixture):
+    assert main(["bench", "train", "--device", "tpu"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--device must be cpu, cuda or cuda:N" in err[0]
+    if not torch.cuda.is_available():
+        assert main(["bench", "train", "--device", "cuda"]) == 2
+        assert "no CUDA GPU" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_bench_train_on_a_gpu():
+    r = bench_train(n=2, batches=(16,), repeats=2, examples_per_round=64, hidden=8,
+                    device="cuda")
+    assert r["device"].startswith("cuda") and all(q > 0 for q in r["batches"]["16"]["ratio"])

@@ -7,7 +7,8 @@ RMSProp, and the same threads. The limit is a plain encoder-decoder built from `
 training step (batch assembly by ``index_select``, dropout, masked loss, optimizer step). They
 alternate (limit, subject, limit, ...) over ``repeats`` rounds, so load drift hits both alike;
 each round times ``steps`` optimizer steps per side. Reported: examples/s of each and their
-ratio, min / median / max over the rounds.
+ratio, min / median / max over the rounds. ``device="cuda"`` runs both sides on a GPU (each
+timing ends with ``torch.cuda.synchronize``).
 """
 
 from __future__ import annotations
@@ -54,9 +55,15 @@ class BareSeq2Seq(nn.Module):
         return self.head(out)
 
 
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
 def _time_bare(model: BareSeq2Seq, opt: torch.optim.Optimizer, x: torch.Tensor,
                y: torch.Tensor, steps: int) -> float:
     """Seconds for ``steps`` optimizer steps on the fixed batch (x, y)."""
+    _sync(x.device)
     t0 = time.perf_counter()
     for _ in range(steps):
         logits = model(x, y)
@@ -64,6 +71,7 @@ def _time_bare(model: BareSeq2Seq, opt: torch.optim.Optimizer, x: torch.Tensor,
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+    _sync(x.device)
     return time.perf_counter() - t0
 
 
@@ -72,24 +80,30 @@ def _time_real(model: TopologyPredictor, opt: torch.optim.Optimizer, xs: torch.T
     """Seconds for ``steps`` real training steps, each on a fresh shuffled batch."""
     model.train()
     idx = [torch.from_numpy(rng.choice(len(xs), batch, replace=False)) for _ in range(steps)]
+    _sync(xs.device)
     t0 = time.perf_counter()
+    idx = [p.to(xs.device) for p in idx]  # (as the trainer does; no copy on the CPU)
     for p in idx:
         loss, _, _ = _loss(model, xs.index_select(0, p), ys.index_select(0, p))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+    _sync(xs.device)
     return time.perf_counter() - t0
 
 
 def bench_train(n: int = 4, batches: tuple[int, ...] = (1_000, 10_000), repeats: int = 3,
                 examples_per_round: int = 40_000, hidden: int = 80,
-                threads: int | None = None) -> dict[str, Any]:
+                threads: int | None = None, device: str | None = None) -> dict[str, Any]:
     """Interleaved examples/s of the real step and the bare limit per batch size.
 
     Returns:
-        {"n", "hidden", "threads", "repeats", "batches": {B: {"real": [..], "bare": [..],
+        {"n", "hidden", "threads", "device", "repeats", "batches": {B: {"real": [..], "bare": [..],
         "ratio": [..], "ratio_min_median_max": [..], ...}}} (examples/s per round).
     """
+    from .train import resolve_device
+
+    where = resolve_device(device)
     prev = torch.get_num_threads()
     if threads:
         torch.set_num_threads(threads)
@@ -97,12 +111,13 @@ def bench_train(n: int = 4, batches: tuple[int, ...] = (1_000, 10_000), repeats:
         torch.manual_seed(0)
         c = ModelConfig(n=n, hidden=hidden)
         xs, ys = synthetic(n, max(batches) * 3)
+        xs, ys = xs.to(where), ys.to(where)
         out: dict[str, Any] = {"n": n, "hidden": hidden, "threads": torch.get_num_threads(),
-                               "repeats": repeats, "batches": {}}
+                               "device": str(where), "repeats": repeats, "batches": {}}
         rng = np.random.default_rng(1)
         for b in batches:
             steps = max(2, examples_per_round // b)
-            real, bare = TopologyPredictor(c), BareSeq2Seq(c)
+            real, bare = TopologyPredictor(c).to(where), BareSeq2Seq(c).to(where)
             opt_r = torch.optim.RMSprop(real.parameters(), lr=1e-3, alpha=RMSPROP_ALPHA)
             opt_b = torch.optim.RMSprop(bare.parameters(), lr=1e-3, alpha=RMSPROP_ALPHA)
             xb, yb = xs[:b].contiguous(), ys[:b].contiguous()
@@ -127,7 +142,8 @@ def bench_train(n: int = 4, batches: tuple[int, ...] = (1_000, 10_000), repeats:
 def format_bench(r: dict[str, Any]) -> str:
     """The printed lines of :func:`bench_train`."""
     lines = [f"training step vs bare nn.LSTM encoder-decoder, n={r['n']}, hidden {r['hidden']},"
-             f" {r['threads']} threads, {r['repeats']} interleaved rounds"]
+             f" {r['threads']} threads, {r.get('device', 'cpu')}, {r['repeats']} interleaved"
+             " rounds"]
     for b, v in r["batches"].items():
         lo, med, hi = v["ratio_min_median_max"]
         lines.append(f"  batch {int(b):>6,}: real {v['real_median']:,.0f} examples/s, bare "
@@ -147,6 +163,7 @@ def add_train_bench(bsub: Any) -> None:
                    help="examples per side per round (default 40,000)")
     t.add_argument("--hidden", type=int, default=80)
     t.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
+    t.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
     t.add_argument("--json", default=None, help="also write the figures to this JSON file")
     t.set_defaults(func=_handle)
 
@@ -169,7 +186,11 @@ def _handle(args: Any) -> int:
             raise ConfigError(f"--batch must lie in [1, 1,000,000], got {b}")
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"--threads must be positive, got {args.threads}")
-    r = bench_train(args.agents, batches, args.repeats, args.examples, args.hidden, args.threads)
+    from .train import resolve_device
+
+    resolve_device(args.device)  # before anything runs
+    r = bench_train(args.agents, batches, args.repeats, args.examples, args.hidden, args.threads,
+                    args.device)
     print(format_bench(r))
     if args.json:
         path = Path(args.json)
