@@ -41,3 +41,26 @@ def test_rule_detects_an_offender(tmp_path):
     probe.write_text("import importlib\nimportlib.import_module('scn_mujoco.commands.run')\n"
                      "from scn_mujoco.commands.evaluate import handle\n")
     assert _imports(probe) >= {"scn_mujoco.commands.run", "scn_mujoco.commands.evaluate"}
+
+
+def test_the_cli_parser_and_a_crowd_run_import_neither_torch_nor_scipy_stats(tmp_path):
+    """``scn-mujoco --help`` and ``run`` without SCN start in ~1.3 s instead of ~3.7 s: torch
+    and scipy.stats load only where a command uses them (the study package imports lazily)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from scn_mujoco.cli import build_parser, main\n"
+            "build_parser()\n"
+            "heavy = sorted(m for m in ('torch', 'scipy.stats') if m in sys.modules)\n"
+            "assert not heavy, ('parser', heavy)\n"
+            f"assert main(['run', '--agents', '2', '--max-steps', '3', '--out', {str(tmp_path / 'r')!r}]) == 0\n"
+            "heavy = sorted(m for m in ('torch', 'scipy.stats') if m in sys.modules)\n"
+            "assert not heavy, ('run', heavy)\n"
+            "import scn_mujoco.study as study\n"
+            "assert study.run_study.__module__ == 'scn_mujoco.study.pipeline'\n")
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]

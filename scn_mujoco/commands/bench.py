@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     bench_dataset.add_parser(bsub)
     bench_render.add_parser(bsub)
     _add_env_parser(bsub)
-    from scn_mujoco.training.bench import add_train_bench
+    from scn_mujoco.training.bench_cli import add_train_bench
 
     add_train_bench(bsub)
 

@@ -15,19 +15,50 @@ Public API:
 
 from __future__ import annotations
 
-from .config import StudyConfig, parse_agents
-from .entropy import entropy_samples, entropy_with_arrivals
-from .experiments import (
-    Condition,
-    PlannerSpec,
-    conditions,
-    experiment_names,
-    measured_agents,
-    parse_planners,
-    scenario_seed,
-)
-from .pipeline import make_report, run_study
-from .runner import load_result, result_path
+import importlib
+from typing import TYPE_CHECKING
+
+#: Public name -> the submodule defining it. Imported on first use, so that importing a light
+#: submodule (``scn_mujoco.study.options`` for the CLI's parser, ``.config``) does not pull in
+#: torch and scipy through the pipeline.
+_API = {
+    "StudyConfig": "config", "parse_agents": "config",
+    "entropy_samples": "entropy", "entropy_with_arrivals": "entropy",
+    "Condition": "experiments", "PlannerSpec": "experiments", "conditions": "experiments",
+    "experiment_names": "experiments", "measured_agents": "experiments",
+    "parse_planners": "experiments", "scenario_seed": "experiments",
+    "make_report": "pipeline", "run_study": "pipeline",
+    "load_result": "runner", "result_path": "runner",
+}
+
+if TYPE_CHECKING:
+    from .config import StudyConfig, parse_agents
+    from .entropy import entropy_samples, entropy_with_arrivals
+    from .experiments import (
+        Condition,
+        PlannerSpec,
+        conditions,
+        experiment_names,
+        measured_agents,
+        parse_planners,
+        scenario_seed,
+    )
+    from .pipeline import make_report, run_study
+    from .runner import load_result, result_path
+
+
+def __getattr__(name: str):
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'scn_mujoco.study' has no attribute {name!r}")
+    obj = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = obj
+    return obj
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
+
 
 __all__ = [
     "Condition",
