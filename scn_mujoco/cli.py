@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 import traceback
 from collections.abc import Sequence
@@ -97,10 +98,17 @@ def _raised_in(exc: BaseException) -> tuple[str | None, str]:
     else:
         lib = None
     where = ""
-    if frames:
-        last = frames[-1]
-        where = f"{Path(last.filename).name}:{last.lineno}"
-        parts = Path(last.filename).parts
+    innermost = (frames[-1].filename, frames[-1].lineno) if frames else None
+    # An exception re-raised from a worker process (multiprocessing's pool, concurrent.futures)
+    # carries the worker's traceback as text in its cause: its innermost frame is the place.
+    remote = getattr(exc.__cause__, "tb", None)
+    if isinstance(remote, str):
+        found = re.findall(r'File "([^"]+)", line (\d+)', remote)
+        if found:
+            innermost = (found[-1][0], int(found[-1][1]))
+    if innermost is not None:
+        where = f"{Path(innermost[0]).name}:{innermost[1]}"
+        parts = Path(innermost[0]).parts
         for name in _LIBRARIES:
             if name in parts and ("site-packages" in parts or "dist-packages" in parts):
                 lib = lib or name
@@ -122,6 +130,9 @@ def describe_error(exc: BaseException) -> tuple[str, int]:
                 " experiments, batch size)", 2)
     lib, where = _raised_in(exc)
     text = one_line(str(exc)) or type(exc).__name__
+    if "errno = 28" in text or "No space left on device" in text:  # HDF5 reports ENOSPC so
+        return (f"scn-mujoco: error: no space left on device ({type(exc).__name__}:"
+                f" {text[:300]})", 2)
     if lib is not None:
         return f"scn-mujoco: error: {lib}: {type(exc).__name__}: {text}", 2
     return (f"scn-mujoco: internal error: {type(exc).__name__}: {text} (at {where}); run again"

@@ -84,8 +84,11 @@ def robot_path(name_or_path: str | Path) -> Path:
         raise RobotContractError(
             f"unknown robot {key!r}: give a shipped name ({', '.join(ROBOTS)}) or an MJCF file path"
         )
-    if not path.is_file():
+    if not path.exists():
         raise RobotContractError(f"robot file {key} does not exist")
+    if not path.is_file():
+        raise RobotContractError(f"robot file {key} is not a regular file (a folder, device or"
+                                 " pipe); give an MJCF file")
     return path
 
 

@@ -57,6 +57,8 @@ from scn_mujoco.errors import ConfigError
 SWEEP_FORMAT = "scn-mujoco-sweep"
 SWEEP_FORMAT_VERSION = 1
 INDEX_NAME = "sweep.json"
+#: The largest suite file read (a suite is a few lines; this bounds reading a wrong path).
+MAX_SUITE_BYTES = 1 << 20
 #: Folder under the sweep's --out that holds one study folder per cell.
 CELLS_DIR = "cells"
 TABLES = ("sweep", "study", "grid", "datasets")
@@ -250,6 +252,11 @@ def parse_suite(path: str | Path) -> Suite:
         ConfigError: unreadable file, TOML syntax, or the first bad key, named.
     """
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ConfigError(f"suite file {path} is not a regular file (a folder, device or pipe)")
+    if path.is_file() and path.stat().st_size > MAX_SUITE_BYTES:
+        raise ConfigError(f"suite file {path} is {path.stat().st_size:,} bytes; a suite is a"
+                          f" short TOML file (at most {MAX_SUITE_BYTES:,} bytes)")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -438,6 +445,27 @@ def _load_index(out: Path, suite: Suite) -> dict[str, Any]:
     return index
 
 
+def check_datasets(suite: Suite, out: str | Path, workers: int | None = None) -> None:
+    """Every check of the suite's datasets that needs no simulation (the free disk for those
+    still to be made, the memory of the chunks in flight), before anything is written.
+
+    Raises:
+        ConfigError: naming the dataset and the bound it exceeds.
+    """
+    import os
+
+    from scn_mujoco.training.generate import CHUNK_SIZE, DatasetSpec, check_generation
+
+    for i, entry in enumerate(suite.datasets):
+        target = Path(out) / entry.out
+        spec = DatasetSpec(entry.arena, entry.agents, entry.experiments, entry.seed, entry.robot)
+        try:
+            check_generation(target, spec, workers or os.cpu_count() or 1,
+                             entry.chunk_size or CHUNK_SIZE, None)
+        except ConfigError as exc:
+            raise ConfigError(f"{suite.path}: datasets[{i}] ({entry.out}): {exc}") from None
+
+
 def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = (),
               dataset_backend: Any = None, workers: int | None = None,
               progress: bool = True, say: Callable[[str], None] = print) -> dict[str, Any]:
@@ -459,6 +487,7 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
 
     out = Path(out)
     index = _load_index(out, suite)
+    check_datasets(suite, out, workers)
     out.mkdir(parents=True, exist_ok=True)
     index_path = out / INDEX_NAME
     _write_json(index_path, index)

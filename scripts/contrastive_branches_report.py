@@ -19,7 +19,8 @@ def main(d: Path) -> None:
              "branches; *contrast* adds minus the gain over the model's own mixture over the 31 "
              "candidates to the cross-entropy, *control* trains on the cross-entropy alone.", "",
              "Training (means over each epoch's batches, dropout on):", "",
-             "| run | epoch | cross-entropy [nats/token] | gain over own mixture [nats] | wall [s] |",
+             "| run | epoch | cross-entropy [nats/token] | gain over own mixture [nats] |"
+             " wall [s] |",
              "|---|---:|---:|---:|---:|"]
     for w, name in (("1", "contrast"), ("0", "control")):
         meta = json.loads((d / f"weight{w}.json").read_text())

@@ -31,7 +31,7 @@ def validation(E: Path) -> list[str]:
            "| epoch | steps | LR | " + " | ".join(
                f"{d} action / context log-loss [nats] | {d} gain [nats] | {d} action tau_1"
                for d in ARENAS) + " |", "|---:|---:|---:|" + "---|---:|---:|" * len(ARENAS)]
-    for a, c in zip(ha, hc):
+    for a, c in zip(ha, hc, strict=False):  # the shorter history sets the rows
         cells = []
         for d in ARENAS:
             la, lc = a[f"val_log_loss[{d}]"], c[f"val_log_loss[{d}]"]
@@ -45,7 +45,7 @@ def heldout(F: Path, E: Path) -> list[str]:
            "relative action model against the relative context model of the same epoch:", "",
            "| dataset | epoch | tau_1 | tau | mean log P(tau \\| M, a) | info gain [nats] | "
            "entropy spread [nats] |", "|---|---:|---:|---:|---:|---:|---:|"]
-    for arena, name in zip("CR", ARENAS):
+    for arena, name in zip("CR", ARENAS, strict=True):
         files = [(1, F / f"eval_{arena}_rel_rel.json")] + [
             (ep, E / f"eval_ep{ep}_{arena}.json") for ep in epochs(E)]
         for ep, path in files:

@@ -5,7 +5,8 @@ Recorder, the policy registry); ``tests/test_reference.py`` checks that the curr
 produces them bit for bit. Regenerate only on purpose (a deliberate change of the physics or a
 policy), with ``python tests/reference_runs.py``. Bit for bit holds on one platform only (see
 :func:`platform_key`): ``python tests/reference_runs.py --platform`` records a machine's own
-references beside them, from a commit whose code gave the originals. The two SCN references were re-recorded
+references beside them, from a commit whose code gave the originals. The two SCN references
+were re-recorded
 (and only they) when the shipped n = 4 checkpoints were retrained (issue 11): they depend on the
 model's weights.
 """

@@ -107,9 +107,10 @@ def test_demo_on_a_full_disk(tmp_path: Path) -> None:
                                           "demo/metrics.json", "demo/trajectory.npz"])
 
 
-@pytest.mark.parametrize("extra", [0, 4096, 64 * 1024])
+@pytest.mark.parametrize("extra", [0, 4096, 64 * 1024, 3 * MIB // 2])
 def test_dataset_generate_on_a_full_disk(extra: int, tmp_path: Path) -> None:
-    """Free space around the preallocated size: refused up front, or a clean failure."""
+    """Free space around the preallocated size: refused up front (the check adds HDF5's
+    overhead, FILE_OVERHEAD), or a clean failure; with the margin free it is written."""
     from scn_mujoco.training.generate import file_bytes
 
     need = file_bytes(3, 4)
@@ -119,9 +120,11 @@ def test_dataset_generate_on_a_full_disk(extra: int, tmp_path: Path) -> None:
         proc = cli(["dataset", "generate", "--arena", "hallway", "--agents", "3",
                     "--experiments", "4", "--workers", "1", "--no-progress",
                     "--out", str(mnt / "d.h5")], tmp_path)
-        check_outcome(proc, mnt, before, ["d.h5"])
-        if extra == 0:
-            assert proc.returncode == 2
+        outcome = check_outcome(proc, mnt, before, ["d.h5"])
+        if extra < 1 * MIB:
+            assert outcome == "refused" and "free" in proc.stderr, proc.stderr
+        else:
+            assert outcome == "ok", proc.stderr
 
 
 def test_train_on_a_full_disk(tmp_path: Path) -> None:

@@ -212,9 +212,15 @@ def test_mujoco_compile_refusal_is_one_line(tmp_path: Path) -> None:
     (["bench", "sim", "--episodes", "1000000000"], "--episodes"),
     (["evaluate", "--scenarios", "1000000", "--out", "o"], "--scenarios"),
     (["evaluate", "--max-steps", "1000000000", "--out", "o"], "--max-steps"),
+    (["bench", "dataset", "--experiments", "1000000000000", "--json", ""], "--experiments"),
+    (["bench", "dataset", "--experiments", "2000", "--workers", "1000", "--json", ""],
+     "--workers"),
+    (["bench", "dataset", "--agents", "1000", "--experiments", "2", "--json", ""],
+     "do not fit"),
 ]), ids=["dataset-experiments", "dataset-workers", "dataset-chunk-memory", "run-agents",
         "run-max-steps", "run-fps", "run-size", "bench-episodes", "evaluate-scenarios",
-        "evaluate-max-steps"])
+        "evaluate-max-steps", "bench-dataset-experiments", "bench-dataset-workers",
+        "bench-dataset-agents"])
 def test_unbounded_work_is_refused_quickly(args: list[str], match: str, isolated: bool,
                                            tmp_path: Path) -> None:
     refused(args, tmp_path, match=match, timeout=60, isolated=isolated)
@@ -225,6 +231,7 @@ def test_unbounded_work_is_refused_quickly(args: list[str], match: str, isolated
 @pytest.mark.parametrize("option, value, isolated", first_only([
     ("--lr", "inf"), ("--lr", "nan"), ("--lr", "-1"), ("--max-steps", "-1"), ("--epochs", "0"),
     ("--batch-size", "0"), ("--max-examples", "0"), ("--seed", "-1"), ("--threads", "0"),
+    ("--lr", "1e300"), ("--stride", "1000000000000000000000"), ("--device", "tpu"),
 ]))
 def test_training_settings_are_validated(option: str, value: str, isolated: bool,
                                          small_dataset: Path, tmp_path: Path) -> None:
@@ -445,6 +452,91 @@ def test_dataset_info_on_a_missing_or_foreign_file(tmp_path: Path) -> None:
     refused(["dataset", "info", "missing.h5"], tmp_path, match="missing.h5")
 
 
+@pytest.mark.parametrize("command", [
+    ["dataset", "info", "{data}", "--stride", "9223372036854775808"],
+    ["model", "evaluate", "--agents", "3", "--dataset", "{data}", "--stride",
+     "1000000000000000000000"],
+])
+def test_a_huge_stride_is_refused(command: list[str], small_dataset: Path,
+                                  tmp_path: Path) -> None:
+    args = [c.format(data=small_dataset) for c in command]
+    refused(args, tmp_path, match="--stride", isolated=False)
+
+
+def test_folders_and_devices_given_as_input_files_are_named_so(small_dataset: Path,
+                                                               tmp_path: Path) -> None:
+    (tmp_path / "dir.xml").mkdir()
+    (tmp_path / "data").mkdir()
+    refused([*RUN, "--robot", "dir.xml", "--out", "o"], tmp_path,
+            match="dir.xml is not a regular file")
+    refused(["dataset", "info", "data"], tmp_path, match="data: not a dataset file",
+            isolated=False)
+    refused(["sweep", "/dev/zero", "--dry-run"], tmp_path, match="not a regular file",
+            isolated=False)
+    pipes = tmp_path.parent / f"{tmp_path.name}-pipes"  # outside the checked tree (a FIFO
+    pipes.mkdir()                                       # would block reading it)
+    os.mkfifo(pipes / "suite.toml")
+    refused(["sweep", str(pipes / "suite.toml"), "--dry-run"], tmp_path,
+            match="not a regular file", isolated=False)
+    (tmp_path / "big.toml").write_text("# " + "x" * (1 << 20) + "\n")
+    refused(["sweep", "big.toml", "--dry-run"], tmp_path, match="at most", isolated=False)
+
+
+def test_a_sweep_whose_dataset_cannot_fit_writes_nothing(tmp_path: Path) -> None:
+    (tmp_path / "s.toml").write_text(
+        '[sweep]\nname = "big"\n'
+        '[[datasets]]\narena = "atrium"\nagents = 2\nexperiments = 1000000000000\n'
+        'out = "x.h5"\n')
+    refused(["sweep", "s.toml", "--dry-run"], tmp_path, match="datasets[0] (x.h5)",
+            isolated=False)
+    line = refused(["sweep", "s.toml", "--out", "sw", "--workers", "1", "--quiet"], tmp_path,
+                   isolated=False)
+    assert "needs" in line and "free" in line and not (tmp_path / "sw").exists()
+
+
+@pytest.mark.parametrize("option, value", [
+    ("--lambda", "0.5,,0.6"), ("--lambda", "0.6,"), ("--agents", "3,,4"),
+    ("--planner", "scn,,straight"), ("--arrived", "leave,"),
+])
+def test_empty_list_items_are_refused(option: str, value: str, tmp_path: Path) -> None:
+    refused(["evaluate", option, value, "--scenarios", "1", "--out", "o"], tmp_path,
+            match=option, isolated=False)
+
+
+def test_model_evaluate_never_writes_onto_its_inputs_or_twice(small_dataset: Path,
+                                                              tmp_path: Path) -> None:
+    (tmp_path / "keep.json").write_text("precious\n")
+    base = ["model", "evaluate", "--agents", "3", "--dataset", str(small_dataset)]
+    refused([*base, "--json", "keep.json", "--markdown", "keep.json"], tmp_path,
+            match="name the same file", isolated=False)
+    refused([*base, "--json", str(small_dataset)], tmp_path, match="name the same file",
+            isolated=False)
+
+
+_RAISES_IN_ACT = """
+class Boom:
+    name = "boom"
+
+    def act(self, obs, agents):
+        raise RuntimeError("boom in act")
+
+
+def make(scenario, agents, robots, options):
+    return Boom()
+"""
+
+
+def test_a_plugin_error_in_a_worker_names_the_plugins_file(tmp_path: Path) -> None:
+    (tmp_path / "boomplug.py").write_text(_RAISES_IN_ACT)
+    proc = cli(["evaluate", "--agents", "3", "--scenarios", "2", "--max-steps", "5",
+                "--workers", "2", "--quiet", "--planner", "boomplug:make", "--out", "o"],
+               tmp_path)
+    lines = stderr_lines(proc)
+    assert proc.returncode == 1 and len(lines) == 1 and "Traceback" not in proc.stderr
+    assert "boom in act (at boomplug.py:6)" in lines[0], lines[0]  # its raise line
+    assert not (tmp_path / "o").exists()
+
+
 def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> None:
     """label_status all 1, including windows past each experiment's end (was examples.py:135).
 
@@ -500,6 +592,12 @@ def test_internal_errors_are_one_line_with_a_debug_hint() -> None:
     assert code == 1 and "\n" not in line and "--debug" in line and "KeyError" in line
     line, code = describe_error(PermissionError(13, "Permission denied", "/x/y"))
     assert (line, code) == ("scn-mujoco: error: /x/y: Permission denied", 2)
+    # HDF5 reports a full disk as a RuntimeError (h5py's flush on close)
+    full = RuntimeError("Disable slist on flush dest failure failed (file write failed: time ="
+                        " ..., filename = 'x.h5', file descriptor = 4, errno = 28, error message"
+                        " = 'No space left on device')")
+    line, code = describe_error(full)
+    assert code == 2 and line.startswith("scn-mujoco: error: no space left on device")
 
 
 def test_path_checks_refuse_blank_and_nul_paths_in_the_python_api() -> None:

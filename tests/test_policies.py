@@ -207,6 +207,7 @@ def test_study_records_plugin_source_and_refuses_edited_code(plugin_dir: Path, t
     import importlib
     import json
 
+    import scn_mujoco.policies
     from scn_mujoco.policies import policy_source
     from scn_mujoco.study.config import (
         StudyConfig,
@@ -215,8 +216,6 @@ def test_study_records_plugin_source_and_refuses_edited_code(plugin_dir: Path, t
         prepare_out_dir,
     )
     from scn_mujoco.study.experiments import PlannerSpec
-
-    import scn_mujoco.policies
 
     monkeypatch.syspath_prepend(str(plugin_dir))
     monkeypatch.delitem(sys.modules, "holdplug", raising=False)  # another test's copy

@@ -16,8 +16,14 @@ import warnings
 
 import numpy as np
 import pytest
-from reference_runs import DATA, EPISODES, PLATFORMS, platform_key, run_batch_arrays, \
-    run_episode_arrays
+from reference_runs import (
+    DATA,
+    EPISODES,
+    PLATFORMS,
+    platform_key,
+    run_batch_arrays,
+    run_episode_arrays,
+)
 
 #: Tolerances of the cross-platform check: positions [m], velocities [m/s], contact depths [m],
 #: the planner's entropies [nats]; 5-7x the largest drift measured between the machine that

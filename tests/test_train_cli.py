@@ -310,3 +310,25 @@ def test_evaluate_refuses_an_action_model_given_as_the_context_model(
                  str(act), "--no-action"]) == 2
     assert "is an action-conditioned model, a context-only model is needed" in \
         capsys.readouterr().err
+
+
+def test_resume_without_its_optimizer_state_is_refused_before_the_data_load(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    import shutil
+
+    full = tmp_path / "full.safetensors"
+    assert _train(tiny, full, "--max-steps", "2") == 0
+    copy = tmp_path / "copy.safetensors"  # weights and sidecar, as the shipped models come
+    shutil.copy(full, copy)
+    shutil.copy(full.with_suffix(".json"), copy.with_suffix(".json"))
+    capsys.readouterr()
+    assert main(["train", "--out", str(copy), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no optimizer state" in err[0], err  # no "training on" line
+    optim = tmp_path / "full.optim.safetensors"
+    raw = bytearray(optim.read_bytes())
+    raw[-1] ^= 0xFF
+    optim.write_bytes(bytes(raw))
+    assert main(["train", "--out", str(full), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is corrupt or was modified" in err[0], err

@@ -197,6 +197,21 @@ def test_missing_tensor_is_refused(tmp_path: Path) -> None:
         load_checkpoint(path)
 
 
+def test_non_finite_weights_are_refused(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / "c.safetensors", small_model(2))
+    with safe_open(str(path), framework="pt") as f:
+        metadata = f.metadata()
+    tensors = load_file(str(path))
+    tensors["decoder.bias_hh_l0"][3] = float("nan")
+    save_file(tensors, str(path), metadata)
+    sidecar = path.with_suffix(".json")
+    meta = json.loads(sidecar.read_text())
+    meta["weights_sha256"] = sha256_file(path)  # consistent, but the model cannot score
+    sidecar.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="decoder.bias_hh_l0 holds NaN or infinite"):
+        load_checkpoint(path)
+
+
 def test_default_checkpoint_path() -> None:
     p = default_checkpoint_path(4)
     assert p.name == "scn_n4_action.safetensors" and p.parent.name == "models"

@@ -345,9 +345,34 @@ def load_checkpoint(
                 f"checkpoint {weights}: tensor {k} has shape {tuple(state[k].shape)}, "
                 f"expected {tuple(v.shape)}"
             )
+        if state[k].is_floating_point() and not torch.isfinite(state[k]).all():
+            raise CheckpointError(f"checkpoint {weights}: tensor {k} holds NaN or infinite"
+                                  " values; such a model cannot score anything")
     model.load_state_dict(state)
     model.eval()
     return model, meta
+
+
+def check_optimizer_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The checkpoint's metadata once its optimizer file exists and matches its sha256 (what a
+    resume needs, checked before any data is loaded).
+
+    Raises:
+        CheckpointError: no optimizer file, or one whose sha256 does not match the sidecar.
+    """
+    weights, sidecar, optim_path = checkpoint_paths(path)
+    meta = read_metadata(weights)
+    if "optimizer_sha256" not in meta or not optim_path.is_file():
+        raise CheckpointError(
+            f"checkpoint {weights} has no optimizer state ({optim_path.name}); cannot resume"
+            " (the shipped models come without one)"
+        )
+    if sha256_file(optim_path) != meta["optimizer_sha256"]:
+        raise CheckpointError(
+            f"optimizer state {optim_path} is corrupt or was modified: its sha256 does not "
+            f"match {sidecar.name}"
+        )
+    return meta
 
 
 def load_optimizer_state(path: str | os.PathLike[str], optimizer: torch.optim.Optimizer) -> None:
@@ -357,16 +382,7 @@ def load_optimizer_state(path: str | os.PathLike[str], optimizer: torch.optim.Op
         CheckpointError: no optimizer file, hash mismatch or a state that does not fit.
     """
     weights, sidecar, optim_path = checkpoint_paths(path)
-    meta = read_metadata(weights)
-    if "optimizer_sha256" not in meta or not optim_path.is_file():
-        raise CheckpointError(
-            f"checkpoint {weights} has no optimizer state ({optim_path.name}); cannot resume"
-        )
-    if sha256_file(optim_path) != meta["optimizer_sha256"]:
-        raise CheckpointError(
-            f"optimizer state {optim_path} is corrupt or was modified: its sha256 does not "
-            f"match {sidecar.name}"
-        )
+    meta = check_optimizer_file(path)
     try:
         flat = load_file(str(optim_path))
     except Exception as exc:

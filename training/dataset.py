@@ -446,8 +446,10 @@ def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
 def open_dataset(path: str | Path) -> Dataset:
     """Open and validate a dataset file; raises DatasetError (naming the file) on any defect."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise DatasetError(f"{path}: no such dataset file")
+    if not path.is_file():
+        raise DatasetError(f"{path}: not a dataset file (a folder, device or pipe)")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:

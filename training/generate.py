@@ -173,6 +173,11 @@ MAX_WORKERS = 256
 _CHUNK_MEMORY_FACTOR = 4
 
 
+#: HDF5's own structures beside the data (superblock, object headers, attributes): ~45 KB
+#: measured on files of 4 and 40 experiments; the disk check adds this margin.
+FILE_OVERHEAD = 1 << 20
+
+
 def file_bytes(n_agents: int, n_experiments: int, explore: bool = False) -> int:
     """Bytes of the preallocated datasets of a file of ``n_experiments`` of ``n_agents``."""
     return sum(int(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize
@@ -204,7 +209,8 @@ def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: in
                  f"{in_flight - 1} chunk(s) of {c} experiments in flight (--workers,"
                  " --chunk-size)")
     if not path.exists() and not partial_path(path).exists():
-        check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments, spec.explore > 0),
+        check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments, spec.explore > 0)
+                        + FILE_OVERHEAD,
                         f"the dataset of {spec.n_experiments} experiments of {spec.n_agents}"
                         " agents (preallocated)")
 

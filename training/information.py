@@ -21,7 +21,6 @@ from scn_mujoco.errors import DatasetError
 from .features import POSITION_SCALE, build_inputs
 from .model import TopologyPredictor, entropy
 
-
 #: Called with the number of windows just done (a progress bar's ``update``).
 Progress = Callable[[int], object] | None
 

@@ -16,7 +16,12 @@ from typing import Any
 import numpy as np
 
 from scn_mujoco.errors import ConfigError
-from scn_mujoco.validation import check_distinct, check_output_file, check_path_text
+from scn_mujoco.validation import (
+    MAX_STEPS,
+    check_distinct,
+    check_output_file,
+    check_path_text,
+)
 
 from .dataset import IDENTITY_KEYS
 from .features import ACTION_FEATURES
@@ -143,6 +148,11 @@ def _open(paths: list[str], n: int):
     return out
 
 
+#: The largest learning rate accepted (the paper's is 1e-3): far larger rates only diverge, and
+#: above float32's range torch cannot even hold them.
+MAX_LR = 10.0
+
+
 def _check_train_options(o: dict[str, Any]) -> None:
     """ConfigError naming the option for a value out of range (before any work)."""
     def positive(name: str, flag: str) -> None:
@@ -156,8 +166,11 @@ def _check_train_options(o: dict[str, Any]) -> None:
         raise ConfigError(f"--hidden must be at most {MAX_HIDDEN:,}, got {o['hidden']}")
     if o["batch_size"] is not None and o["batch_size"] > 10_000_000:
         raise ConfigError(f"--batch-size must be at most 10,000,000, got {o['batch_size']}")
-    if o["lr"] is not None and not (math.isfinite(o["lr"]) and o["lr"] > 0):
-        raise ConfigError(f"--lr must be a finite number > 0, got {o['lr']}")
+    if o["lr"] is not None and not (math.isfinite(o["lr"]) and 0 < o["lr"] <= MAX_LR):
+        raise ConfigError(f"--lr must be a number > 0 and at most {MAX_LR:g}, got {o['lr']}")
+    if o["stride"] is not None and o["stride"] > MAX_STEPS:
+        raise ConfigError(f"--stride must be at most {MAX_STEPS:,} (no experiment is longer),"
+                          f" got {o['stride']}")
     if o["seed"] is not None and not 0 <= o["seed"] < 2**63:
         raise ConfigError(f"--seed must lie in [0, 2**63), got {o['seed']}")
     v = o["val_fraction"]
@@ -273,6 +286,9 @@ def handle_train(args: argparse.Namespace) -> int:
         if state.finished(o["epochs"]):  # before any data is loaded; the file stays as it is
             print(f"{out}: finished ({state.epoch} epochs, {state.steps} steps); nothing to train")
             return 0
+        from scn_mujoco.training.checkpoint import check_optimizer_file
+
+        check_optimizer_file(out)  # before the data are loaded
     with_action = not o["no_action"]
     config = TrainConfig(n=o["agents"], with_action=with_action, epochs=o["epochs"],
                          batch_size=o["batch_size"], lr=o["lr"], seed=o["seed"],
@@ -345,7 +361,10 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
-    check_distinct(("--dataset", p) for p in args.dataset)
+    # no file twice, and no output onto an input
+    check_distinct([*(("--dataset", p) for p in args.dataset), ("--json", args.json or None),
+                    ("--markdown", args.markdown or None), ("--checkpoint", args.checkpoint),
+                    ("--context-checkpoint", args.context_checkpoint)])
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):

@@ -299,9 +299,9 @@ class _Run:
     def __init__(self, datasets: Sequence[TrainData], config: TrainConfig, out_path: Path,
                  resume_from: str | os.PathLike[str] | None,
                  record: Mapping[str, Any] | None = None,
-                 device: torch.device = torch.device("cpu")) -> None:
+                 device: torch.device | None = None) -> None:
         self.datasets, self.config, self.out_path = list(datasets), config, out_path
-        self.device = device
+        self.device = device if device is not None else torch.device("cpu")
         self.record = dict(record or {})
         #: resuming the checkpoint at out_path itself (a finished one is then left untouched)
         self.in_place = (resume_from is not None
@@ -329,15 +329,15 @@ class _Run:
             self.state = TrainState(lr=config.lr)
         for d in self.datasets:
             _check_data(d, config.n, self.model.config)
-        self.model.to(device)
+        self.model.to(self.device)
         self.optimizer = torch.optim.RMSprop(self.model.parameters(), lr=self.state.lr,
                                              alpha=RMSPROP_ALPHA)
         if resume_from is not None:
             load_optimizer_state(resume_from, self.optimizer)
             self._set_lr(self.state.lr)
-        xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32)).to(device)
+        xs = [torch.from_numpy(np.ascontiguousarray(d.inputs, dtype=np.float32)).to(self.device)
               for d in self.datasets]
-        ys = [torch.from_numpy(tokens_to_indices(d.tokens, config.n)).to(device)
+        ys = [torch.from_numpy(tokens_to_indices(d.tokens, config.n)).to(self.device)
               for d in self.datasets]
         self.data = _Data(xs, ys, [len(x) for x in xs])
         self.identities = [

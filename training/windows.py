@@ -29,6 +29,7 @@ import numpy as np
 from scn_mujoco.constants import T_H, T_P
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.topology import label_windows, to_agent_frame
+from scn_mujoco.validation import MAX_STEPS
 
 #: The last-T rules of :class:`WindowSpec`.
 LAST_RULES = ("inside", "longest", "padded")
@@ -50,11 +51,16 @@ class WindowSpec:
     last: str = "inside"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.stride, int) or self.stride < 1:
-            raise ConfigError(f"window stride must be a positive integer, got {self.stride!r}")
-        if not isinstance(self.first, int) or self.first < T_P - 1:
+        # no experiment is longer than MAX_STEPS control steps: a larger stride or first T
+        # selects nothing (and would overflow the int64 window arithmetic)
+        if (not isinstance(self.stride, int) or isinstance(self.stride, bool)
+                or not 1 <= self.stride <= MAX_STEPS):
+            raise ConfigError(f"--stride (the window stride) must be an integer from 1 to"
+                              f" {MAX_STEPS:,}, got {self.stride!r}")
+        if not isinstance(self.first, int) or not T_P - 1 <= self.first <= MAX_STEPS:
             raise ConfigError(
-                f"first window time must be at least T_p - 1 = {T_P - 1}, got {self.first!r}"
+                f"first window time must be at least T_p - 1 = {T_P - 1} and at most"
+                f" {MAX_STEPS:,}, got {self.first!r}"
             )
         if self.last not in LAST_RULES:
             raise ConfigError(

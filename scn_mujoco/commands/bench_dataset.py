@@ -28,6 +28,7 @@ import numpy as np
 from scn_mujoco.arenas import ARENAS
 from scn_mujoco.commands.bench_timing import interleaved, ratio_figures, ratio_line, write_report
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.validation import check_count
 
 #: The paper's scale: 6 datasets x 100,000 experiments.
 PAPER_EXPERIMENTS = 6 * 100_000
@@ -107,15 +108,31 @@ def add_parser(bsub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=bench_dataset)
 
 
+#: The largest benchmark (experiments per pass).
+MAX_BENCH_EXPERIMENTS = 100_000
+
+
 def bench_dataset(args: argparse.Namespace) -> int:
-    from scn_mujoco.training.generate import DatasetSpec, generate_dataset
+    from scn_mujoco.arenas import make_arena
+    from scn_mujoco.scenarios import scenario_from_seed
+    from scn_mujoco.training.generate import (
+        MAX_WORKERS,
+        DatasetSpec,
+        experiment_seed,
+        generate_dataset,
+    )
 
     spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed)
     spec.validate()
-    if not 1 <= args.workers <= args.experiments:
+    # a benchmark, not a generation: bounded so a typo cannot run for days
+    check_count(args.experiments, "--experiments", high=MAX_BENCH_EXPERIMENTS,
+                why="a benchmark's size; `dataset generate` makes larger files")
+    check_count(args.workers, "--workers", high=MAX_WORKERS)
+    if args.workers > args.experiments:
         raise ConfigError(f"need 1 <= --workers <= --experiments, got {args.workers}")
-    if args.repeats < 3:
-        raise ConfigError(f"--repeats must be at least 3, got {args.repeats}")
+    check_count(args.repeats, "--repeats", low=3, high=100)
+    # the scene must fit the arena (as `dataset generate` checks) before workers start
+    scenario_from_seed(make_arena(args.arena), args.agents, experiment_seed(args.seed, 0))
     bounds = np.linspace(0, args.experiments, args.workers + 1).round().astype(int)
     ctx = mp.get_context("spawn")
     conns, procs = [], []

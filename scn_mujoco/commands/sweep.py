@@ -34,12 +34,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from scn_mujoco.sweep import format_dry_run, parse_suite, run_sweep
+    from scn_mujoco.sweep import check_datasets, format_dry_run, parse_suite, run_sweep
 
     spec = spec_from_args(args)
     spec.validate()
     suite = parse_suite(args.suite)
     if args.dry_run:
+        # the datasets' disk and memory checks, against --out or the current folder
+        check_datasets(suite, args.out if args.out is not None else ".", args.workers)
         print(format_dry_run(suite, spec.resolved_workers()))
         return 0
     if args.out is None:

@@ -1,12 +1,13 @@
 """What determines a study, its checkpoints, and the output folder's ``config.json``.
 
 A study is determined by (arena, agent counts, number of scenarios, seed, time limit, the robots
-(agent #1's and the crowd's, by their contents' sha256), the crowd policy, the planners under test with their options, the arrival rules) and the SCN models
-it runs (identified by their sha256). ``config.json`` records these; a rerun into the same
-folder resumes only when they agree, and a non-empty folder without a ``config.json`` is refused
-(it is not a study of this program). The context-only evaluation models are only used for the
-report, which is recomputed on every run, so they are recorded (file and sha256) but do not
-block resuming.
+(agent #1's and the crowd's, by their contents' sha256), the crowd policy, the planners under
+test with their options (plug-ins also by their module file's sha256), the arrival rules) and
+the SCN models it runs (identified by their sha256). ``config.json`` records these; a rerun
+into the same folder resumes only when they agree, and a non-empty folder without a
+``config.json`` is refused (it is not a study of this program). The context-only evaluation
+models are only used for the report, which is recomputed on every run, so they are recorded
+(file and sha256) but do not block resuming.
 """
 
 from __future__ import annotations
@@ -196,8 +197,8 @@ def policy_sources(cfg: StudyConfig) -> dict[str, dict[str, str | None]]:
 def parse_agents(text: str) -> tuple[int, ...]:
     """``"3,4"`` -> (3, 4); raises ConfigError on anything else."""
     message = f"--agents must be comma-separated integers like 3,4, got {text!r}"
-    try:
-        values = tuple(int(v) for v in text.split(",") if v.strip())
+    try:  # an empty item ("3,,4", "3,") is a typo, not nothing
+        values = tuple(int(v) for v in text.split(","))
     except ValueError:
         raise ConfigError(message) from None
     if not values:

@@ -189,9 +189,12 @@ def parse_planners(text: str, lambdas: tuple[float, ...] | None = None,
         ConfigError: an empty list, a name twice, a lambda sweep without ``scn``, a lambda
             outside [0, 1] or twice, two planners with the same label.
     """
-    names = [p.strip() for p in text.split(",") if p.strip()]
-    if not names:
+    names = [p.strip() for p in text.split(",")]
+    if not any(names):
         raise ConfigError("--planner needs at least one policy name, e.g. scn,straight")
+    if not all(names):
+        raise ConfigError(f"--planner has an empty name in {text!r}; give names separated by"
+                          " single commas, e.g. scn,straight")
     if len(set(names)) != len(names):
         raise ConfigError(f"--planner lists a planner twice: {names}")
     if lambdas is not None:
@@ -217,8 +220,8 @@ def parse_planners(text: str, lambdas: tuple[float, ...] | None = None,
 
 def parse_floats(text: str, option: str) -> tuple[float, ...]:
     """``"0,0.5,1"`` -> (0.0, 0.5, 1.0); ConfigError naming ``option`` otherwise."""
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+    try:  # an empty item ("0.5,,0.6", "0.6,") is a typo, not nothing
+        values = tuple(float(v) for v in text.split(","))
     except ValueError:
         raise ConfigError(f"{option} must be comma-separated numbers like 0,0.5,1, got {text!r}"
                           ) from None

@@ -15,7 +15,7 @@ def config_from_args(args: argparse.Namespace):
     from scn_mujoco.study.experiments import parse_floats
 
     lambdas = parse_floats(args.lambdas, "--lambda") if args.lambdas is not None else None
-    arrivals = tuple(a.strip() for a in args.arrived.split(",") if a.strip())
+    arrivals = tuple(a.strip() for a in args.arrived.split(","))  # "" items: refused below
     cfg = StudyConfig(
         arena=args.arena,
         agents=tuple(sorted(parse_agents(args.agents))),

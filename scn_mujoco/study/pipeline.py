@@ -32,7 +32,8 @@ def study_tasks(cfg: StudyConfig, out: Path) -> list[ScenarioTask]:
     """Every (arrival rule, n, scenario) task of the study, arrival-major then n-major."""
     return [
         ScenarioTask(arena=cfg.arena, n=n, index=s, seed=cfg.seed, max_steps=cfg.max_steps,
-                     robot=cfg.robot, crowd_robot=cfg.crowd_robot, arrival=arrival, crowd=cfg.crowd, planners=cfg.planners,
+                     robot=cfg.robot, crowd_robot=cfg.crowd_robot, arrival=arrival,
+                     crowd=cfg.crowd, planners=cfg.planners,
                      variation=cfg.variation,
                      checkpoint=str(cfg.action_checkpoint(n)) if cfg.uses_scn else "",
                      path=str(result_path(out, n, s, arrival)))
