@@ -447,15 +447,25 @@ def _load_index(out: Path, suite: Suite) -> dict[str, Any]:
 
 def check_datasets(suite: Suite, out: str | Path, workers: int | None = None) -> None:
     """Every check of the suite's datasets that needs no simulation (the free disk for those
-    still to be made, the memory of the chunks in flight), before anything is written.
+    still to be made, each and all together per filesystem, and the memory of the chunks in
+    flight), before anything is written.
 
     Raises:
         ConfigError: naming the dataset and the bound it exceeds.
     """
     import os
 
-    from scn_mujoco.training.generate import CHUNK_SIZE, DatasetSpec, check_generation
+    from scn_mujoco.training.generate import (
+        CHUNK_SIZE,
+        FILE_OVERHEAD,
+        DatasetSpec,
+        check_generation,
+        file_bytes,
+        partial_path,
+    )
+    from scn_mujoco.validation import existing_ancestor, free_disk_bytes, human_bytes
 
+    need: dict[int, tuple[int, Path]] = {}  # filesystem -> (bytes still to write, a folder on it)
     for i, entry in enumerate(suite.datasets):
         target = Path(out) / entry.out
         spec = DatasetSpec(entry.arena, entry.agents, entry.experiments, entry.seed, entry.robot)
@@ -464,6 +474,18 @@ def check_datasets(suite: Suite, out: str | Path, workers: int | None = None) ->
                              entry.chunk_size or CHUNK_SIZE, None)
         except ConfigError as exc:
             raise ConfigError(f"{suite.path}: datasets[{i}] ({entry.out}): {exc}") from None
+        if not target.exists() and not partial_path(target).exists():
+            folder = existing_ancestor(target)
+            dev = os.stat(folder).st_dev
+            total = need.get(dev, (0, folder))[0]
+            need[dev] = (total + file_bytes(entry.agents, entry.experiments) + FILE_OVERHEAD,
+                         folder)
+    for total, folder in need.values():
+        free = free_disk_bytes(folder)
+        if total > free:
+            raise ConfigError(f"{suite.path}: its datasets still to be made need"
+                              f" {human_bytes(total)} together but only {human_bytes(free)}"
+                              f" are free on {folder}")
 
 
 def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = (),

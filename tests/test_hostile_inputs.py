@@ -487,11 +487,22 @@ def test_a_sweep_whose_dataset_cannot_fit_writes_nothing(tmp_path: Path) -> None
         '[sweep]\nname = "big"\n'
         '[[datasets]]\narena = "atrium"\nagents = 2\nexperiments = 1000000000000\n'
         'out = "x.h5"\n')
-    refused(["sweep", "s.toml", "--dry-run"], tmp_path, match="datasets[0] (x.h5)",
-            isolated=False)
+    refused(["sweep", "s.toml", "--dry-run", "--out", "sw"], tmp_path,
+            match="datasets[0] (x.h5)", isolated=False)
     line = refused(["sweep", "s.toml", "--out", "sw", "--workers", "1", "--quiet"], tmp_path,
                    isolated=False)
     assert "needs" in line and "free" in line and not (tmp_path / "sw").exists()
+    # two datasets that each fit but not together
+    from scn_mujoco.training.generate import FILE_OVERHEAD, file_bytes
+    from scn_mujoco.validation import free_disk_bytes
+
+    each = file_bytes(2, 1000) + FILE_OVERHEAD
+    count = int(0.6 * free_disk_bytes(tmp_path) / each * 1000)
+    entry = '[[datasets]]\narena = "atrium"\nagents = 2\nexperiments = {}\nout = "{}"\n'
+    (tmp_path / "two.toml").write_text('[sweep]\nname = "two"\n' + entry.format(count, "a.h5")
+                                       + entry.format(count, "b.h5"))
+    line = refused(["sweep", "two.toml", "--dry-run", "--out", "sw"], tmp_path, isolated=False)
+    assert "need" in line and "together" in line, line
 
 
 @pytest.mark.parametrize("option, value", [

@@ -332,3 +332,25 @@ def test_resume_without_its_optimizer_state_is_refused_before_the_data_load(
     assert main(["train", "--out", str(full), "--resume"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is corrupt or was modified" in err[0], err
+
+
+def test_model_evaluate_refuses_to_write_over_the_default_models_it_reads(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch):
+    import scn_mujoco.training.checkpoint as checkpoint
+
+    action, context = tmp_path / "a.safetensors", tmp_path / "c.safetensors"
+    assert _train(tiny, action, "--max-steps", "1") == 0
+    assert _train(tiny, context, "--max-steps", "1", "--no-action") == 0
+    monkeypatch.setattr(checkpoint, "default_checkpoint_path",  # the "shipped" models here
+                        lambda n, with_action=True: action if with_action else context)
+    before = action.read_bytes(), context.read_bytes()
+    capsys.readouterr()
+    for out in (action, context):
+        assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny),
+                     "--no-progress", "--json", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "name the same file" in err[0], err
+    assert (action.read_bytes(), context.read_bytes()) == before
+    # the default context model alone (--no-action) is not taken for a clash with itself
+    assert main(["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--no-progress",
+                 "--no-action", "--spread-windows", "0"]) == 0

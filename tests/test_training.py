@@ -283,10 +283,18 @@ def test_a_gpu_trained_checkpoint_scores_on_cpu_as_on_the_gpu(tmp_path: Path) ->
     assert model.device.type == "cpu"
     x, t = learnable_data(2, 300, seed=7)
     on_cpu = model.log_prob(x, t)
+    words = [w.word for w in topologies(2, K)]
+    dist_cpu = model.topology_distribution(x[:20], words)
     on_gpu = model.to("cuda").log_prob(x, t)
     np.testing.assert_allclose(on_gpu, on_cpu, rtol=1e-4, atol=1e-5)
-    # a mid-epoch stop on the GPU resumes there bit for bit (its dropout RNG is recorded)
+    # the planner's scorer reads a GPU model's weights too (its kernels run on the CPU)
+    np.testing.assert_allclose(model.topology_distribution(x[:20], words), dist_cpu,
+                               rtol=1e-5, atol=1e-6)
+    # a mid-epoch stop on the GPU resumes with the recorded dropout RNG state: the GPU
+    # generator is moved on in between, so only a restored state gives the same masks
     tiny_train(tmp_path, "part", epochs=3, max_steps=8, device="cuda")
+    torch.cuda.manual_seed_all(12345)
+    torch.rand(1000, device="cuda")
     resumed = tiny_train(tmp_path, "resumed", epochs=3, device="cuda",
                          resume_from=tmp_path / "part.safetensors")
     again = tiny_train(tmp_path, "again", epochs=3, device="cuda")

@@ -48,10 +48,13 @@ class FusedLSTM:
         w_ih, w_hh, bias = [], [], []
         with torch.no_grad():
             for i in range(lstm.num_layers):
-                w_ih.append(getattr(lstm, f"weight_ih_l{i}").detach().float().t().contiguous())
-                w_hh.append(getattr(lstm, f"weight_hh_l{i}").detach().float().t().contiguous())
+                # (CPU copies: the fused kernels run on the CPU whatever the model's device)
+                w_ih.append(getattr(lstm, f"weight_ih_l{i}").detach().cpu().float().t()
+                            .contiguous())
+                w_hh.append(getattr(lstm, f"weight_hh_l{i}").detach().cpu().float().t()
+                            .contiguous())
                 b = getattr(lstm, f"bias_ih_l{i}").detach() + getattr(lstm, f"bias_hh_l{i}")
-                bias.append(b.float().contiguous())
+                bias.append(b.cpu().float().contiguous())
         return cls(tuple(w_ih), tuple(w_hh), tuple(bias), lstm.hidden_size)
 
     @property

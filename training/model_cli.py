@@ -361,10 +361,14 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
-    # no file twice, and no output onto an input
+    # no file twice, and no output onto an input (the default models included)
+    default_context = (default_checkpoint_path(args.agents, False)  # what is read below
+                       if not args.checkpoint and not args.no_action else None)
     check_distinct([*(("--dataset", p) for p in args.dataset), ("--json", args.json or None),
-                    ("--markdown", args.markdown or None), ("--checkpoint", args.checkpoint),
-                    ("--context-checkpoint", args.context_checkpoint)])
+                    ("--markdown", args.markdown or None),
+                    ("--checkpoint", args.checkpoint or default_checkpoint_path(
+                        args.agents, with_action=not args.no_action)),
+                    ("--context-checkpoint", args.context_checkpoint or default_context)])
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):

@@ -53,11 +53,12 @@ class _Weights:
         with torch.no_grad():
             self.encoder = FusedLSTM.from_module(model.encoder)
             self.decoder = FusedLSTM.from_module(model.decoder)
-            emb = model.embedding.weight.detach().float()
+            # (CPU copies: the kernels run on the CPU whatever the model's device)
+            emb = model.embedding.weight.detach().cpu().float()
             # (V+1, 4H): layer-0 input part of every token (the bias is added by the cells)
             self.token = torch.mm(emb, self.decoder.w_ih[0]).contiguous()
-            self.head_w = model.head.weight.detach().float().t().contiguous()  # (H, V)
-            self.head_b = model.head.bias.detach().float().contiguous()  # (V,)
+            self.head_w = model.head.weight.detach().cpu().float().t().contiguous()  # (H, V)
+            self.head_b = model.head.bias.detach().cpu().float().contiguous()  # (V,)
 
 
 class _TreePlan:

@@ -27,8 +27,10 @@ Device: ``device="cuda"`` (``train --device cuda``) holds the model, its optimiz
 example on that GPU (n = 4 at paper scale: ~6 GB); batches, shuffling and the schedule are the
 same, the arithmetic is not (GPU kernels sum in other orders), so a GPU run is not the CPU run
 bit for bit. Checkpoints are always written from CPU copies and load on either; a mid-epoch
-resume continues bit for bit on the device that wrote it (its dropout RNG state is recorded),
-and may continue on another (then the dropout masks of that epoch's rest differ).
+resume on the device that wrote it draws the same dropout masks (its GPU RNG state is
+recorded), so it continues as the uninterrupted run did, to the GPU kernels' own determinism
+(cuDNN's LSTM backward is not guaranteed bit for bit); on another device the masks of that
+epoch's rest differ.
 """
 
 from __future__ import annotations
@@ -280,7 +282,7 @@ def resolve_device(device: str | torch.device | None) -> torch.device:
     except (RuntimeError, TypeError, ValueError):
         raise ConfigError(f"--device must be cpu, cuda or cuda:N, got {device!r}") from None
     if where.type == "cpu":
-        return where
+        return torch.device("cpu")  # (torch also takes "cpu:N": one CPU device all the same)
     if where.type != "cuda":
         raise ConfigError(f"--device must be cpu, cuda or cuda:N, got {device!r}")
     if not torch.cuda.is_available():

@@ -133,6 +133,11 @@ def bench_dataset(args: argparse.Namespace) -> int:
     check_count(args.repeats, "--repeats", low=3, high=100)
     # the scene must fit the arena (as `dataset generate` checks) before workers start
     scenario_from_seed(make_arena(args.arena), args.agents, experiment_seed(args.seed, 0))
+    # and the temporary file of each repeat the free disk there, its chunks the memory
+    from scn_mujoco.training.generate import CHUNK_SIZE, check_generation
+
+    check_generation(Path(tempfile.gettempdir()) / "scn-bench-dataset" / "bench.h5", spec,
+                     args.workers, CHUNK_SIZE, None)
     bounds = np.linspace(0, args.experiments, args.workers + 1).round().astype(int)
     ctx = mp.get_context("spawn")
     conns, procs = [], []

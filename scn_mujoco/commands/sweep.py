@@ -4,7 +4,8 @@ The suite's format is described in :mod:`scn_mujoco.sweep`; examples are in
 ``examples/suites/``. Every cell is an ``evaluate`` study in ``OUT/cells/<cell>``, indexed with
 its headline figures in ``OUT/sweep.json``. A rerun of the same suite into the same ``--out``
 resumes: cells recorded as done are skipped, the others continue where they stopped.
-``--dry-run`` checks the suite, prints the cells and an estimated cost, and writes nothing.
+``--dry-run`` checks the suite, prints the cells and an estimated cost, and writes nothing (with
+``--out``, it also checks the datasets' disk and memory needs there).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None,
                    help="output folder (resumed when it holds the same suite)")
     p.add_argument("--dry-run", action="store_true",
-                   help="check the suite, print the cells and an estimated cost, run nothing")
+                   help="check the suite, print the cells and an estimated cost, run nothing"
+                        " (with --out also the datasets' disk and memory needs there)")
     add_backend_arguments(p, workers_help="worker processes (local) or CPUs of a private Ray "
                                           "instance (default: the number of CPU cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -40,8 +42,8 @@ def handle(args: argparse.Namespace) -> int:
     spec.validate()
     suite = parse_suite(args.suite)
     if args.dry_run:
-        # the datasets' disk and memory checks, against --out or the current folder
-        check_datasets(suite, args.out if args.out is not None else ".", args.workers)
+        if args.out is not None:  # the datasets' disk and memory checks need the folder
+            check_datasets(suite, args.out, args.workers)
         print(format_dry_run(suite, spec.resolved_workers()))
         return 0
     if args.out is None:

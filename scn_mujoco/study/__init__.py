@@ -49,7 +49,12 @@ if TYPE_CHECKING:
 
 def __getattr__(name: str):
     module = _API.get(name)
-    if module is None:
+    if module is None:  # a submodule (``scn_mujoco.study.pipeline``), as eager imports bound
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
         raise AttributeError(f"module 'scn_mujoco.study' has no attribute {name!r}")
     obj = getattr(importlib.import_module(f"{__name__}.{module}"), name)
     globals()[name] = obj
