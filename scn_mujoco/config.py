@@ -23,6 +23,7 @@ from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
 from scn_mujoco.trajectory import ARRIVAL_RULES
+from scn_mujoco.validation import MAX_STEPS
 
 #: The shipped demo: one SCN robot among three social-force agents in the atrium.
 DEMO_POLICIES = ("scn", "sf", "sf", "sf")
@@ -80,10 +81,14 @@ class RunConfig:
         policies = self.policies
         if isinstance(policies, str):
             policies = policies.split(",")
-        set_(self, "policies", tuple(str(p).strip() for p in policies if str(p).strip()))
+        set_(self, "policies", policies_from_text(policies))
         if self.robots is not None:
             set_(self, "robots", tuple(str(r) for r in self.robots))
         set_(self, "arena_sizes", dict(self.arena_sizes))
+        if not isinstance(self.options, Mapping) or not all(
+                isinstance(v, Mapping) for v in self.options.values()):
+            raise ConfigError("options must map policy names to dicts of their options, e.g."
+                              f" {{'scn': {{'lam': 0.6}}}}, got {self.options!r}"[:300])
         set_(self, "options", {str(k): dict(v) for k, v in self.options.items()})
         self.validate()
 
@@ -100,11 +105,14 @@ class RunConfig:
                               f" (give 1 or {self.n_agents})")
         if self.robots is not None and len(self.robots) != self.n_agents:
             raise ConfigError(f"{len(self.robots)} robots given for {self.n_agents} agents")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ConfigError(f"the seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) \
+                or not 0 <= self.seed < 2**63:
+            raise ConfigError(f"the seed must be an integer in [0, 2**63), got {self.seed!r}")
         if self.max_steps is not None and (not isinstance(self.max_steps, int)
-                                           or self.max_steps <= 0):
-            raise ConfigError(f"max_steps must be a positive integer, got {self.max_steps!r}")
+                                           or isinstance(self.max_steps, bool)
+                                           or not 0 < self.max_steps <= MAX_STEPS):
+            raise ConfigError(f"max_steps must be an integer from 1 to {MAX_STEPS:,} (20,000 s"
+                              f" simulated), got {self.max_steps!r}")
         if not (self.goal_radius > 0 and self.goal_radius < float("inf")):
             raise ConfigError(f"goal_radius must be positive and finite, got {self.goal_radius}")
         if self.arrival not in ARRIVAL_RULES:
@@ -150,7 +158,12 @@ def demo_config(seed: int = 0, **overrides: Any) -> RunConfig:
 
 
 def policies_from_text(text: str | Sequence[str]) -> tuple[str, ...]:
-    """``"scn,sf,sf"`` -> ``("scn", "sf", "sf")`` (blank entries dropped)."""
+    """``"scn,sf,sf"`` -> ``("scn", "sf", "sf")``; an empty item ("sf,,sf", "sf,") is refused
+    (a typo, not a shorter list); "" gives () (no policy given)."""
     if isinstance(text, str):
         text = text.split(",")
-    return tuple(p.strip() for p in text if p.strip())
+    names = tuple(str(p).strip() for p in text)
+    if any(names) and not all(names):
+        raise ConfigError(f"the policy list {','.join(names)!r} has an empty item; give names"
+                          " separated by single commas, e.g. scn,sf,sf")
+    return tuple(n for n in names if n)

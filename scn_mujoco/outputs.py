@@ -39,16 +39,22 @@ class RunOutputs:
     rerun: Path | None = None
     overwrite: bool = False
     out_option: str = "--out"
+    #: How errors name the video and the recording (``demo`` has no such options: it names
+    #: them as parts of its --out).
+    video_option: str = "--video"
+    rerun_option: str = "--rerun"
 
     @staticmethod
     def of(out: str | Path, video: str | Path | None = None, rerun: str | Path | None = None,
-           overwrite: bool = False, out_option: str = "--out") -> RunOutputs:
+           overwrite: bool = False, out_option: str = "--out", video_option: str = "--video",
+           rerun_option: str = "--rerun") -> RunOutputs:
         """From the options as given (None: not asked for; an empty string is refused)."""
-        for option, value in ((out_option, out), ("--video", video), ("--rerun", rerun)):
+        for option, value in ((out_option, out), (video_option, video), (rerun_option, rerun)):
             if isinstance(value, str):
                 check_path_text(value, option)
         return RunOutputs(Path(out), Path(video) if video else None,
-                          Path(rerun) if rerun else None, overwrite, out_option)
+                          Path(rerun) if rerun else None, overwrite, out_option, video_option,
+                          rerun_option)
 
     def files(self) -> list[Path]:
         """Every file the run writes, in writing order (the metrics last: they name the rest)."""
@@ -59,14 +65,14 @@ class RunOutputs:
         """Raise ConfigError (naming the option) on any output the run could not write."""
         check_output_dir(self.out, self.out_option)
         if self.video is not None:
-            check_output_file(self.video, "--video", suffixes=(".mp4",))
+            check_output_file(self.video, self.video_option, suffixes=(".mp4",))
         if self.rerun is not None:
-            check_output_file(self.rerun, "--rerun", suffixes=(".rrd",))
+            check_output_file(self.rerun, self.rerun_option, suffixes=(".rrd",))
         for name in RUN_FILES:
             target = self.out / name
             if target.is_dir():
                 raise ConfigError(f"{self.out_option} {self.out}: {target} is a folder")
-        check_distinct([("--video", self.video), ("--rerun", self.rerun),
+        check_distinct([(self.video_option, self.video), (self.rerun_option, self.rerun),
                         (f"{self.out_option} trajectory", self.out / "trajectory.npz"),
                         (f"{self.out_option} metrics", self.out / "metrics.json")])
         if not self.overwrite:

@@ -202,10 +202,12 @@ def policy_help() -> str:
 
 def parse_policies(text: str | Sequence[str], n_agents: int) -> list[str]:
     """``"scn,sf,sf"`` or ``"sf"`` (one for all) -> one validated policy name per agent."""
-    names = [p.strip() for p in (text.split(",") if isinstance(text, str) else text)
-             if p.strip()]
-    if not names:
+    names = [p.strip() for p in (text.split(",") if isinstance(text, str) else text)]
+    if not any(names):
         raise ConfigError("--policy needs at least one policy name")
+    if not all(names):
+        raise ConfigError(f"the policy list {','.join(names)!r} has an empty item; give names"
+                          " separated by single commas, e.g. scn,sf,sf")
     names = [n if ":" in n else n.lower() for n in names]
     for name in names:
         policy_spec(name)

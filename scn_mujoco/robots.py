@@ -77,6 +77,9 @@ class RobotSpec:
 def robot_path(name_or_path: str | Path) -> Path:
     """Resolve a registry name or an MJCF path; raises RobotContractError if neither."""
     key = str(name_or_path)
+    if not key.strip():
+        raise RobotContractError(f"the robot name is empty; give a shipped name"
+                                 f" ({', '.join(ROBOTS)}) or an MJCF file path")
     if key in ROBOTS:
         return Path(str(resources.files("scn_mujoco.assets") / "robots" / ROBOTS[key]))
     path = Path(key)

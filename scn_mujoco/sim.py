@@ -265,8 +265,13 @@ class Simulator:
         Returns:
             The step's contacts and arrivals, and whether the episode is over.
         """
+        if not self._started:
+            raise ConfigError("step() before reset(): reset() the episode first")
         if self.done or self.truncated:
             raise ConfigError("the episode is over; reset() it to run again")
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise ConfigError(f"overrides must be a dict {{agent index: command}}, got a"
+                              f" {type(overrides).__name__}")
         w = self.world
         d = w.data
         k = self.k

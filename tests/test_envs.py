@@ -228,10 +228,28 @@ def test_bad_input_is_one_config_error() -> None:
         CrowdNavEnv(render_mode="human")
     with pytest.raises(ConfigError, match="nope"):
         CrowdNavEnv(n_agents=2, crowd="nope")
+    with pytest.raises(ConfigError, match="empty item"):
+        CrowdNavEnv(n_agents=4, crowd="sf,,sf")
+    with pytest.raises(ConfigError, match="reward must be a RewardConfig"):
+        CrowdNavEnv(n_agents=2, reward=5)
     env = CrowdNavEnv(n_agents=2, max_steps=3)
+    with pytest.raises(ConfigError, match="scenario_seed"):
+        env.reset(seed=0, options={"scenario_seed": "x"})
     env.reset(seed=0)
     with pytest.raises(ConfigError, match="finite"):
         env.step(np.array([np.nan, 0.0]))
+    with pytest.raises(ConfigError, match="2 finite numbers"):
+        env.step("up")
+    par = parallel_env(arena="atrium", n_agents=3, max_steps=5)
+    zero = np.zeros(par.action_space("agent_0").shape, np.float32)
+    with pytest.raises(ConfigError, match="before reset"):
+        par.step({a: zero for a in par.possible_agents})
+    par.reset(seed=0)
+    with pytest.raises(ConfigError, match="must be a dict"):
+        par.step([zero, zero, zero])
+    with pytest.raises(ConfigError, match="unknown agent.*agent_9"):
+        par.step({**{a: zero for a in par.possible_agents}, "agent_9": zero})
+    par.step({a: zero for a in par.possible_agents})  # still usable after the refusals
 
 
 def test_readme_random_policy_loop_runs() -> None:

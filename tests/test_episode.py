@@ -208,6 +208,22 @@ def test_a_bad_command_names_the_policy_as_asked_for_and_by_its_own_name(monkeyp
     assert ep.trajectory().policies[0] == "returns"  # the record keeps the policy's own name
 
 
+def test_misuse_of_the_python_api_is_one_config_error() -> None:
+    for kw, match in ((dict(max_steps=10**12), "max_steps must be an integer from 1 to"),
+                      (dict(options=5), "options must map policy names"),
+                      (dict(seed=2**64), r"seed must be an integer in \[0, 2\*\*63\)"),
+                      (dict(policies="sf,,sf"), "empty item")):
+        with pytest.raises(ConfigError, match=match):
+            RunConfig(**kw)
+    ep = build_episode(RunConfig(n_agents=2, max_steps=5))
+    with pytest.raises(ConfigError, match="before reset"):
+        ep.step()
+    ep.reset()
+    with pytest.raises(ConfigError, match="overrides must be a dict"):
+        ep.step([1, 2])  # type: ignore[arg-type]
+    ep.step()
+
+
 def test_observation_arrays_are_read_only_views() -> None:
     ep = build_episode(RunConfig(n_agents=3, seed=2, max_steps=10))
     ep.reset()

@@ -548,6 +548,25 @@ def test_a_plugin_error_in_a_worker_names_the_plugins_file(tmp_path: Path) -> No
     assert not (tmp_path / "o").exists()
 
 
+def test_a_broken_partial_generation_is_refused_in_one_line(tmp_path: Path) -> None:
+    import h5py
+
+    base = [*GEN, "--experiments", "4", "--chunk-size", "2"]
+    (tmp_path / "e.h5.partial").write_bytes(b"")  # an empty file: not made an HDF5 one
+    proc = in_process([*base, "--out", "e.h5", "--resume"], tmp_path)
+    lines = stderr_lines(proc)
+    assert proc.returncode == 2 and len(lines) == 1 and "not an HDF5 file" in lines[0], lines
+    assert (tmp_path / "e.h5.partial").stat().st_size == 0 and not (tmp_path / "e.h5").exists()
+    made = in_process([*base, "--out", "c.h5", "--max-chunks", "1"], tmp_path)
+    assert made.returncode == 0, made.stderr
+    with h5py.File(tmp_path / "c.h5.partial", "r+") as f:
+        f.attrs["chunk_size"] = 0
+    proc = in_process([*base, "--out", "c.h5", "--resume"], tmp_path)
+    lines = stderr_lines(proc)
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "corrupt, its chunk size is 0" in lines[0], lines[0]
+
+
 def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> None:
     """label_status all 1, including windows past each experiment's end (was examples.py:135).
 

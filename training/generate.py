@@ -382,6 +382,10 @@ def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -
 
 
 def _open_existing(path: Path, mode: str) -> h5py.File:
+    if not h5py.is_hdf5(path):  # (an empty file would be made one by mode "r+")
+        raise DatasetError(f"{path}: exists but is not an HDF5 file (empty or another format);"
+                           " if no other generation is using it, delete it or choose another"
+                           " output")
     try:
         return h5py.File(path, mode)
     except OSError as exc:
@@ -511,6 +515,9 @@ def _generate_locked(
         _check_identity(partial, f, spec, arena)
         check_file(partial, f, require_done=False)
         c = int(f.attrs["chunk_size"])
+        if c < 1:
+            raise DatasetError(f"{partial}: corrupt, its chunk size is {c}; delete it to start"
+                               " again")
         done = f["done"][()]
         todo = [(a, b) for a, b in chunk_ranges(spec.n_experiments, c) if not done[a:b].all()]
         if max_chunks is not None:

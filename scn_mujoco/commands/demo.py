@@ -49,7 +49,9 @@ def config(args: argparse.Namespace) -> RunConfig:
 
 def handle(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out)  # (an empty --out is refused, not taken as ".")
-    outputs = RunOutputs.of(out, out / "video.mp4", out / "run.rrd", overwrite=args.overwrite)
+    outputs = RunOutputs.of(out, out / "video.mp4", out / "run.rrd", overwrite=args.overwrite,
+                            video_option="--out (its video)",
+                            rerun_option="--out (its recording)")
     outputs.check()
     video = video_options(args.size, args.fps, "top")
     episode = build_episode(config(args))

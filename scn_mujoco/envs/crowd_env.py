@@ -57,16 +57,27 @@ MAX_SCENARIO_SEED = 2**31 - 1
 
 def crowd_names(crowd: str | Sequence[str], n_crowd: int) -> tuple[str, ...]:
     """``"sf"`` or ``"sf,orca,scn"`` -> one policy name per crowd agent."""
-    names = [c.strip() for c in (crowd.split(",") if isinstance(crowd, str) else crowd)
-             if c.strip()]
-    if not names:
+    names = [str(c).strip() for c in (crowd.split(",") if isinstance(crowd, str) else crowd)]
+    if not any(names):
         raise ConfigError("the crowd needs at least one policy name")
+    if not all(names):
+        raise ConfigError(f"the crowd {','.join(names)!r} has an empty item; give names"
+                          " separated by single commas, e.g. sf,orca")
     if len(names) == 1:
         names = names * n_crowd
     if len(names) != n_crowd:
         raise ConfigError(f"{len(names)} crowd policies given for {n_crowd} crowd agents"
                           f" (give 1 or {n_crowd})")
     return tuple(names)
+
+
+def checked_scenario_seed(value: Any) -> int:
+    """``reset(options={"scenario_seed": s})``: s an integer in [0, MAX_SCENARIO_SEED]."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) \
+            or not 0 <= int(value) <= MAX_SCENARIO_SEED:
+        raise ConfigError(f"options['scenario_seed'] must be an integer in [0,"
+                          f" {MAX_SCENARIO_SEED}], got {value!r}")
+    return int(value)
 
 
 class SceneRunner:
@@ -137,7 +148,10 @@ class SceneRunner:
     def command(self, agent: int, action: np.ndarray, max_speed: float) -> PlanarVelocity:
         """The action (F_i velocity in units of ``max_speed``, (2,)) as a world-frame velocity
         command [m/s]."""
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        try:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            a = np.full(1, np.nan)  # not numbers: refused below
         if a.shape != (2,) or not np.isfinite(a).all():
             raise ConfigError(f"an action is 2 finite numbers (vx, vy) in units of max_speed,"
                               f" got {np.asarray(action).tolist()}")
@@ -231,6 +245,8 @@ class CrowdNavEnv(gymnasium.Env):
                            checkpoint=checkpoint)
         self.runner = SceneRunner(config, [0], braid_length=braid_length, entropy=entropy,
                                   max_others=max_others, render_size=render_size)
+        if not isinstance(reward, RewardConfig):
+            raise ConfigError(f"reward must be a RewardConfig, got {type(reward).__name__}")
         self.reward_config = reward
         self.max_speed = float(max_speed)
         self.render_mode = render_mode
@@ -250,7 +266,7 @@ class CrowdNavEnv(gymnasium.Env):
         scenario_seed = (options or {}).get("scenario_seed")
         if scenario_seed is None:
             scenario_seed = int(self.np_random.integers(0, MAX_SCENARIO_SEED))
-        self.runner.reset(int(scenario_seed))
+        self.runner.reset(checked_scenario_seed(scenario_seed))
         self._ready = True
         obs, _ = self.runner.observe(0)
         return obs, {"scenario_seed": int(scenario_seed), "step": 0}

@@ -9,7 +9,7 @@ An agent that reaches its goal region is terminated and leaves ``agents`` (and, 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,12 @@ from pettingzoo import ParallelEnv
 
 from scn_mujoco.config import RunConfig
 from scn_mujoco.constants import ACTION_SPEED
-from scn_mujoco.envs.crowd_env import LEARNER_POLICY, MAX_SCENARIO_SEED, SceneRunner
+from scn_mujoco.envs.crowd_env import (
+    LEARNER_POLICY,
+    MAX_SCENARIO_SEED,
+    SceneRunner,
+    checked_scenario_seed,
+)
 from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
@@ -68,6 +73,8 @@ class CrowdParallelEnv(ParallelEnv):
         self.runner = SceneRunner(config, range(n_agents), braid_length=braid_length,
                                   entropy=entropy, max_others=max_others,
                                   render_size=render_size)
+        if not isinstance(reward, RewardConfig):
+            raise ConfigError(f"reward must be a RewardConfig, got {type(reward).__name__}")
         self.reward_config = reward
         self.max_speed = float(max_speed)
         self.render_mode = render_mode
@@ -94,15 +101,25 @@ class CrowdParallelEnv(ParallelEnv):
         scenario_seed = (options or {}).get("scenario_seed")
         if scenario_seed is None:
             scenario_seed = int(self.np_random.integers(0, MAX_SCENARIO_SEED))
-        self.runner.reset(int(scenario_seed))
+        scenario_seed = checked_scenario_seed(scenario_seed)
+        self.runner.reset(scenario_seed)
         self.agents = list(self.possible_agents)
         obs = {a: self.runner.observe(self._index[a])[0] for a in self.agents}
         infos = {a: {"scenario_seed": int(scenario_seed), "step": 0} for a in self.agents}
         return obs, infos
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.runner.episode.simulator.started:
+            raise ConfigError("step() before reset(): reset() the environment first")
         if not self.agents:
             raise ConfigError("every agent is done; reset() the environment to run again")
+        if not isinstance(actions, Mapping):
+            raise ConfigError(f"actions must be a dict {{agent name: action}}, got a"
+                              f" {type(actions).__name__}")
+        unknown = sorted(str(a) for a in actions if a not in self._index)
+        if unknown:
+            raise ConfigError(f"actions for unknown agent(s) {', '.join(unknown)}; the agents"
+                              f" are {', '.join(self.possible_agents)}")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ConfigError(f"no action for the live agent(s) {', '.join(missing)}")
