@@ -567,6 +567,29 @@ def test_a_broken_partial_generation_is_refused_in_one_line(tmp_path: Path) -> N
     assert "corrupt, its chunk size is 0" in lines[0], lines[0]
 
 
+def test_a_partial_with_garbage_metadata_is_refused_not_hung_on(tmp_path: Path,
+                                                                 monkeypatch) -> None:
+    """Bytes 3000-6000 of this partial overwritten make h5py's attribute read loop for ever
+    (found by a fuzz); the resume reads them in a child process it can kill."""
+    import scn_mujoco.training.generate as generate
+
+    base = ["dataset", "generate", "--arena", "atrium", "--agents", "3", "--seed", "1",
+            "--workers", "1", "--no-progress", "--experiments", "8", "--chunk-size", "2",
+            "--out", "g.h5"]
+    made = in_process([*base, "--max-chunks", "1"], tmp_path)
+    assert made.returncode == 0, made.stderr
+    partial = tmp_path / "g.h5.partial"
+    raw = bytearray(partial.read_bytes())
+    raw[3000:6000] = b"\xff" * 3000
+    partial.write_bytes(bytes(raw))
+    monkeypatch.setattr(generate, "PROBE_TIMEOUT_S", 5.0)
+    proc = in_process([*base, "--resume"], tmp_path)
+    lines = stderr_lines(proc)
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "g.h5.partial" in lines[0] and ("corrupt" in lines[0] or "cannot be read" in lines[0])
+    assert partial.read_bytes() == bytes(raw) and not (tmp_path / "g.h5").exists()
+
+
 def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> None:
     """label_status all 1, including windows past each experiment's end (was examples.py:135).
 
