@@ -23,7 +23,7 @@ from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
 from scn_mujoco.trajectory import ARRIVAL_RULES
-from scn_mujoco.validation import MAX_STEPS
+from scn_mujoco.validation import MAX_STEPS, split_names
 
 #: The shipped demo: one SCN robot among three social-force agents in the atrium.
 DEMO_POLICIES = ("scn", "sf", "sf", "sf")
@@ -160,10 +160,4 @@ def demo_config(seed: int = 0, **overrides: Any) -> RunConfig:
 def policies_from_text(text: str | Sequence[str]) -> tuple[str, ...]:
     """``"scn,sf,sf"`` -> ``("scn", "sf", "sf")``; an empty item ("sf,,sf", "sf,") is refused
     (a typo, not a shorter list); "" gives () (no policy given)."""
-    if isinstance(text, str):
-        text = text.split(",")
-    names = tuple(str(p).strip() for p in text)
-    if any(names) and not all(names):
-        raise ConfigError(f"the policy list {','.join(names)!r} has an empty item; give names"
-                          " separated by single commas, e.g. scn,sf,sf")
-    return tuple(n for n in names if n)
+    return split_names(text, "the policy list", "scn,sf,sf")

@@ -36,6 +36,7 @@ from scn_mujoco.controllers.base import Policy, PolicySpec
 from scn_mujoco.errors import ConfigError, ScnError
 from scn_mujoco.robots import RobotSpec
 from scn_mujoco.scenarios import Scenario
+from scn_mujoco.validation import split_names
 
 #: Entry-point group of third-party policies.
 ENTRY_POINT_GROUP = "scn_mujoco.policies"
@@ -202,13 +203,10 @@ def policy_help() -> str:
 
 def parse_policies(text: str | Sequence[str], n_agents: int) -> list[str]:
     """``"scn,sf,sf"`` or ``"sf"`` (one for all) -> one validated policy name per agent."""
-    names = [p.strip() for p in (text.split(",") if isinstance(text, str) else text)]
-    if not any(names):
+    names = [n if ":" in n else n.lower()
+             for n in split_names(text, "the policy list", "scn,sf,sf")]
+    if not names:
         raise ConfigError("--policy needs at least one policy name")
-    if not all(names):
-        raise ConfigError(f"the policy list {','.join(names)!r} has an empty item; give names"
-                          " separated by single commas, e.g. scn,sf,sf")
-    names = [n if ":" in n else n.lower() for n in names]
     for name in names:
         policy_spec(name)
     if len(names) == 1:

@@ -266,6 +266,16 @@ def check_output_file(path: str | Path, option: str, *, suffixes: tuple[str, ...
     return p
 
 
+def split_names(text: str | Iterable[object], what: str, example: str) -> tuple[str, ...]:
+    """``"scn,sf,sf"`` (or a sequence) -> the stripped names; ``""`` -> (). An empty item
+    (``"sf,,sf"``, ``"sf,"``) is a typo, not a shorter list: ConfigError naming ``what``."""
+    names = tuple(str(p).strip() for p in (text.split(",") if isinstance(text, str) else text))
+    if any(names) and not all(names):
+        raise ConfigError(f"{what} {','.join(names)!r} has an empty item; give names separated"
+                          f" by single commas, e.g. {example}")
+    return tuple(n for n in names if n)
+
+
 def check_distinct(pairs: Iterable[tuple[str, str | Path | None]]) -> None:
     """Raise ConfigError if two (option, path) pairs name the same file (links resolved)."""
     seen: dict[str, str] = {}

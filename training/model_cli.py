@@ -361,29 +361,27 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     from scn_mujoco.training.windows import WindowSpec
 
     _check_agents(args.agents)
+    path = args.checkpoint or default_checkpoint_path(args.agents, with_action=not args.no_action)
+    default_context = default_checkpoint_path(args.agents, False)
     # no file twice, and no output onto an input (the default models included)
-    default_context = (default_checkpoint_path(args.agents, False)  # what is read below
-                       if not args.checkpoint and not args.no_action else None)
     check_distinct([*(("--dataset", p) for p in args.dataset), ("--json", args.json or None),
-                    ("--markdown", args.markdown or None),
-                    ("--checkpoint", args.checkpoint or default_checkpoint_path(
-                        args.agents, with_action=not args.no_action)),
-                    ("--context-checkpoint", args.context_checkpoint or default_context)])
+                    ("--markdown", args.markdown or None), ("--checkpoint", path),
+                    ("--context-checkpoint", args.context_checkpoint or (
+                        default_context if not args.checkpoint and not args.no_action
+                        else None))])
     if args.spread_windows < 0:
         raise ConfigError(f"--spread-windows must be >= 0, got {args.spread_windows}")
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):
         if target:
             check_output_file(target, option)
     windows = WindowSpec(stride=args.stride, last=args.windows)
-    with_action = not args.no_action
-    path = args.checkpoint or default_checkpoint_path(args.agents, with_action=with_action)
     # --no-action names a context model; without it --checkpoint may be either kind
     model, meta = load_checkpoint(path, expect_n=args.agents, expect_action=False
                                   if args.no_action else (None if args.checkpoint else True))
     with_action = bool(meta["with_action"])
     context_model = context_path = None
     if with_action and (args.context_checkpoint or not args.checkpoint):
-        context_path = args.context_checkpoint or default_checkpoint_path(args.agents, False)
+        context_path = args.context_checkpoint or default_context
         context_model, _ = load_checkpoint(context_path, expect_n=args.agents,
                                            expect_action=False)
     reports = {}

@@ -44,6 +44,7 @@ from scn_mujoco.episode import Episode, build_episode, make_scenario
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
 from scn_mujoco.sim import checked_command
+from scn_mujoco.validation import split_names
 
 #: The robot under test is agent 0.
 _ROBOT = np.array([0])
@@ -57,12 +58,9 @@ MAX_SCENARIO_SEED = 2**31 - 1
 
 def crowd_names(crowd: str | Sequence[str], n_crowd: int) -> tuple[str, ...]:
     """``"sf"`` or ``"sf,orca,scn"`` -> one policy name per crowd agent."""
-    names = [str(c).strip() for c in (crowd.split(",") if isinstance(crowd, str) else crowd)]
-    if not any(names):
+    names = list(split_names(crowd, "the crowd", "sf,orca"))
+    if not names:
         raise ConfigError("the crowd needs at least one policy name")
-    if not all(names):
-        raise ConfigError(f"the crowd {','.join(names)!r} has an empty item; give names"
-                          " separated by single commas, e.g. sf,orca")
     if len(names) == 1:
         names = names * n_crowd
     if len(names) != n_crowd:

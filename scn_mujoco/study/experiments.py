@@ -36,6 +36,7 @@ import numpy as np
 
 from scn_mujoco.constants import LAMBDA
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.validation import split_names
 
 #: Crowd policies the measured agents can run, with their labels in experiment names.
 CROWD_LABELS = {"sf": "SF", "orca": "ORCA"}
@@ -189,12 +190,9 @@ def parse_planners(text: str, lambdas: tuple[float, ...] | None = None,
         ConfigError: an empty list, a name twice, a lambda sweep without ``scn``, a lambda
             outside [0, 1] or twice, two planners with the same label.
     """
-    names = [p.strip() for p in text.split(",")]
-    if not any(names):
+    names = list(split_names(text, "--planner", "scn,straight"))
+    if not names:
         raise ConfigError("--planner needs at least one policy name, e.g. scn,straight")
-    if not all(names):
-        raise ConfigError(f"--planner has an empty name in {text!r}; give names separated by"
-                          " single commas, e.g. scn,straight")
     if len(set(names)) != len(names):
         raise ConfigError(f"--planner lists a planner twice: {names}")
     if lambdas is not None:
