@@ -571,7 +571,7 @@ def test_a_partial_with_garbage_metadata_is_refused_not_hung_on(tmp_path: Path,
                                                                  monkeypatch) -> None:
     """Bytes 3000-6000 of this partial overwritten make h5py's attribute read loop for ever
     (found by a fuzz); the resume reads them in a child process it can kill."""
-    import scn_mujoco.training.generate as generate
+    import scn_mujoco.training.dataset as dataset
 
     base = ["dataset", "generate", "--arena", "atrium", "--agents", "3", "--seed", "1",
             "--workers", "1", "--no-progress", "--experiments", "8", "--chunk-size", "2",
@@ -582,12 +582,47 @@ def test_a_partial_with_garbage_metadata_is_refused_not_hung_on(tmp_path: Path,
     raw = bytearray(partial.read_bytes())
     raw[3000:6000] = b"\xff" * 3000
     partial.write_bytes(bytes(raw))
-    monkeypatch.setattr(generate, "PROBE_TIMEOUT_S", 5.0)
+    monkeypatch.setattr(dataset, "PROBE_TIMEOUT_S", 5.0)
     proc = in_process([*base, "--resume"], tmp_path)
     lines = stderr_lines(proc)
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "g.h5.partial" in lines[0] and ("corrupt" in lines[0] or "cannot be read" in lines[0])
     assert partial.read_bytes() == bytes(raw) and not (tmp_path / "g.h5").exists()
+
+
+@pytest.fixture(scope="module")
+def garbage_metadata_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A complete dataset whose bytes 3000-6000 are garbage: h5py's attribute read of this
+    file loops for ever (checked: `dataset info` on it spun until killed before the probe)."""
+    d = tmp_path_factory.mktemp("garbage")
+    proc = cli(["dataset", "generate", "--arena", "atrium", "--agents", "3", "--seed", "1",
+                "--workers", "1", "--no-progress", "--experiments", "8", "--chunk-size", "2",
+                "--out", "g.h5"], d)
+    assert proc.returncode == 0, proc.stderr
+    raw = bytearray((d / "g.h5").read_bytes())
+    raw[3000:6000] = b"\xff" * 3000
+    (d / "bad.h5").write_bytes(bytes(raw))
+    (d / "g.h5").unlink()
+    return d / "bad.h5"
+
+
+@pytest.mark.parametrize("args", [
+    ["dataset", "info", "bad.h5"],
+    ["train", "--agents", "3", "--dataset", "bad.h5", "--out", "m.safetensors"],
+    ["model", "evaluate", "--agents", "3", "--dataset", "bad.h5", "--json", "r.json"],
+], ids=["dataset-info", "train", "model-evaluate"])
+def test_readers_refuse_a_dataset_with_garbage_metadata_instead_of_hanging(
+        args: list[str], garbage_metadata_dataset: Path, tmp_path: Path) -> None:
+    """Every command that reads a finished dataset probes it in a child process first; run
+    here with a 5 s probe limit, in a subprocess killed after 120 s should that ever hang."""
+    (tmp_path / "bad.h5").write_bytes(garbage_metadata_dataset.read_bytes())
+    code = ("import sys; import scn_mujoco.training.dataset as d; d.PROBE_TIMEOUT_S = 5.0\n"
+            "from scn_mujoco.cli import main; sys.exit(main(sys.argv[1:]))")
+    before = tree(tmp_path)
+    proc = subprocess.run([sys.executable, "-c", code, *args], cwd=tmp_path, env=ENV,
+                          capture_output=True, text=True, timeout=120)
+    line = assert_refused(proc, before, tmp_path)
+    assert "bad.h5" in line and ("corrupt" in line or "cannot be read" in line), line
 
 
 def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> None:

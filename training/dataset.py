@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -443,13 +445,60 @@ def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
             )
 
 
+#: Seconds a child process may take to read an existing file's metadata (a healthy file takes
+#: well under one; see :func:`probe_file`).
+PROBE_TIMEOUT_S = 60.0
+
+# Everything h5py reads before the data: the root's and every object's attributes, every
+# dataset's shape and dtype, and the ``done`` flags.
+_PROBE_CODE = """\
+import sys, h5py
+def visit(name, obj):
+    dict(obj.attrs)
+    if isinstance(obj, h5py.Dataset):
+        obj.shape, obj.dtype
+with h5py.File(sys.argv[1], 'r') as f:
+    dict(f.attrs)
+    f.visititems(visit)
+    if 'done' in f:
+        f['done'][()]
+"""
+
+
+def probe_file(path: Path, *, what: str = "if no other process is using it, delete it") -> None:
+    """Read ``path``'s HDF5 metadata in a child process first.
+
+    Metadata bytes overwritten by garbage can make h5py's reader loop for ever, at full CPU and
+    deaf to SIGINT (found by a fuzz); a child can be killed out of that. Raises DatasetError
+    naming the file when the read fails or does not finish in :data:`PROBE_TIMEOUT_S`; ``what``
+    ends the message with what the user may do about it. Costs about 0.3 s (the child's
+    ``import h5py``).
+    """
+    try:
+        proc = subprocess.run([sys.executable, "-c", _PROBE_CODE, str(path)],
+                              capture_output=True, text=True, timeout=PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise DatasetError(f"{path}: reading its metadata did not finish in"
+                           f" {PROBE_TIMEOUT_S:.0f} s, so the file is corrupt; {what}") from None
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["unknown error"])[-1]
+        raise DatasetError(f"{path}: exists but cannot be read as HDF5 ({last[:200]}); {what}")
+
+
 def open_dataset(path: str | Path) -> Dataset:
-    """Open and validate a dataset file; raises DatasetError (naming the file) on any defect."""
+    """Open and validate a dataset file; raises DatasetError (naming the file) on any defect.
+
+    The file's metadata is read in a child process first (:func:`probe_file`), so a corrupt
+    file is refused instead of hanging this process.
+    """
     path = Path(path)
     if not path.exists():
         raise DatasetError(f"{path}: no such dataset file")
     if not path.is_file():
         raise DatasetError(f"{path}: not a dataset file (a folder, device or pipe)")
+    if not h5py.is_hdf5(path):
+        raise DatasetError(f"{path}: not a readable HDF5 file (empty or another format)")
+    probe_file(path, what="regenerate it with `dataset generate`")
     try:
         f = h5py.File(path, "r")
     except OSError as exc:

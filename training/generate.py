@@ -28,8 +28,6 @@ import json
 import multiprocessing as mp
 import os
 import platform
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from functools import lru_cache
@@ -66,6 +64,7 @@ from .dataset import (
     check_file,
     dataset_name,
     layout,
+    probe_file,
     split_labels,
 )
 from .examples import STATUS_VALID, label_experiments
@@ -383,39 +382,13 @@ def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -
                            + "; ".join(diff[:4]))
 
 
-#: Seconds a child process may take to read an existing file's attributes and progress (a
-#: healthy file takes well under one; see :func:`_probe`).
-PROBE_TIMEOUT_S = 60.0
-
-
-def _probe(path: Path) -> None:
-    """Read ``path``'s attributes and ``done`` flags in a child process first: HDF5 metadata
-    overwritten by garbage can make the reader loop for ever (ignoring SIGINT), which a child
-    can be killed out of. Raises DatasetError when it fails or does not finish in time."""
-    code = ("import sys, h5py\n"
-            "with h5py.File(sys.argv[1], 'r') as f:\n"
-            "    dict(f.attrs)\n"
-            "    if 'done' in f:\n"
-            "        f['done'][()]\n")
-    try:
-        proc = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                              text=True, timeout=PROBE_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        raise DatasetError(f"{path}: reading its metadata did not finish in"
-                           f" {PROBE_TIMEOUT_S:.0f} s, so the file is corrupt; delete it to"
-                           " start again") from None
-    if proc.returncode != 0:
-        last = (proc.stderr.strip().splitlines() or ["unknown error"])[-1]
-        raise DatasetError(f"{path}: exists but cannot be read as HDF5 ({last[:200]}); if no"
-                           " other generation is using it, delete it or choose another output")
-
-
 def _open_existing(path: Path, mode: str) -> h5py.File:
     if not h5py.is_hdf5(path):  # (an empty file would be made one by mode "r+")
         raise DatasetError(f"{path}: exists but is not an HDF5 file (empty or another format);"
                            " if no other generation is using it, delete it or choose another"
                            " output")
-    _probe(path)
+    probe_file(path, what="if no other generation is using it, delete it or choose another"
+                          " output")
     try:
         return h5py.File(path, mode)
     except OSError as exc:
