@@ -96,6 +96,23 @@ class Arena(abc.ABC):
         return -np.asarray(xy, dtype=float)
 
 
+#: The largest arena size accepted [m] (a kilometre: far past any crowd the project runs).
+MAX_ARENA_SIZE = 1000.0
+
+
+def _check_sizes(arena: Arena) -> None:
+    """ConfigError unless every size field of ``arena`` is a finite number of at most
+    :data:`MAX_ARENA_SIZE` metres (NaN and infinity slip through the order checks below)."""
+    for f in dataclasses.fields(arena):  # type: ignore[arg-type]
+        if f.name == "name":
+            continue
+        v = getattr(arena, f.name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(v) or abs(v) > MAX_ARENA_SIZE:
+            raise ConfigError(f"{arena.name} {f.name} must be a finite size of at most"
+                              f" {MAX_ARENA_SIZE:.0f} m, got {v!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class Atrium(Arena):
     """Circular workspace: a wall ring of inner ``radius``; agents start on ``start_radius``."""
@@ -105,6 +122,7 @@ class Atrium(Arena):
     name: str = dataclasses.field(default="atrium", init=False)
 
     def __post_init__(self) -> None:
+        _check_sizes(self)
         if not 0 < self.start_radius < self.radius:
             raise ConfigError(
                 f"atrium needs 0 < start_radius < radius, got {self.start_radius} and {self.radius}"
@@ -171,6 +189,7 @@ class Hallway(Arena):
     name: str = dataclasses.field(default="hallway", init=False)
 
     def __post_init__(self) -> None:
+        _check_sizes(self)
         if self.length <= 2 * self.margin or self.width <= 2 * self.margin or self.margin <= 0:
             raise ConfigError(
                 f"hallway needs length, width > 2 * margin > 0, got {self.length} x {self.width}"

@@ -28,6 +28,29 @@ from scn_mujoco.errors import OutputError
 TEMP_MARK = ".tmp"
 
 
+#: The largest JSON file read back (the project's own configs, indexes and checkpoint
+#: metadata are kilobytes).
+MAX_JSON_BYTES = 16 * 2**20
+
+
+def read_json(path: str | Path) -> Any:
+    """The JSON value in ``path``, the one way this project reads its JSON files back.
+
+    Raises OSError when the file cannot be read and ValueError, with a one-line reason, when
+    it is not JSON this project could have written: not UTF-8, truncated, over
+    :data:`MAX_JSON_BYTES`, nested past Python's recursion limit, or holding an integer of
+    more than 4,300 digits.
+    """
+    path = Path(path)
+    if path.stat().st_size > MAX_JSON_BYTES:
+        raise ValueError(f"larger than {MAX_JSON_BYTES // 2**20} MiB")
+    text = path.read_text(encoding="utf-8")
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
 def current_umask() -> int:
     """The process umask (read from /proc where possible; ``os.umask`` round trip otherwise)."""
     try:

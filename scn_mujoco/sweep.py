@@ -53,6 +53,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.io import read_json
 
 SWEEP_FORMAT = "scn-mujoco-sweep"
 SWEEP_FORMAT_VERSION = 1
@@ -265,6 +266,8 @@ def parse_suite(path: str | Path) -> Suite:
         raise ConfigError(f"cannot read suite file {path}: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:  # arrays or inline tables nested thousands deep
+        raise ConfigError(f"{path}: not a suite (nested too deeply)") from None
     try:
         return _build_suite(path, raw)
     except ConfigError as exc:
@@ -434,8 +437,10 @@ def _load_index(out: Path, suite: Suite) -> dict[str, Any]:
                               "--out")
         return fresh
     try:
-        index = json.loads(index_path.read_text())
+        index = read_json(index_path)
         same = (index["format"] == SWEEP_FORMAT and index["suite_sha256"] == suite.digest)
+        if not (isinstance(index.get("cells"), dict) and isinstance(index.get("datasets"), dict)):
+            raise TypeError("not a sweep index")
     except (OSError, ValueError, KeyError, TypeError):
         raise ConfigError(f"{index_path} is unreadable; delete {out} or choose another --out"
                           ) from None
@@ -528,13 +533,13 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
     for cell in suite.cells:
         record = index["cells"].get(cell.name)
         folder = out / CELLS_DIR / cell.name
-        if record and record.get("done") and (folder / "report.json").is_file():
+        if isinstance(record, dict) and record.get("done") and (folder / "report.json").is_file():
             continue
         args = cell_args(cell, folder, extra)
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):  # evaluate's own summary lines
             args.func(args)
-        report = json.loads((folder / "report.json").read_text())
+        report = read_json(folder / "report.json")
         index["cells"][cell.name] = {
             "index": cell.index, "folder": str(folder.relative_to(out)), "values": cell.values,
             "done": True, "wall_time_s": round(time.perf_counter() - t0, 3),

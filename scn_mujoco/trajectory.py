@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -131,10 +132,58 @@ class Trajectory:
 
     @staticmethod
     def from_arrays(arrays: Mapping[str, np.ndarray], prefix: str = "") -> Trajectory:
-        """Inverse of :meth:`to_arrays` for the keys starting with ``prefix``."""
+        """Inverse of :meth:`to_arrays` for the keys starting with ``prefix``.
+
+        Raises:
+            KeyError: a key is missing. ValueError: arrays of the wrong shape, type or range
+                (a file this class did not write, or one damaged since).
+        """
         z = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+        try:
+            t = Trajectory._from(z)
+        except (TypeError, IndexError) as exc:  # 0-d where an array belongs, and the like
+            raise ValueError(f"malformed trajectory arrays ({exc})") from None
+        t.check()
+        return t
+
+    def check(self) -> None:
+        """Raise ValueError unless the arrays are of one consistent episode: shapes agree with
+        (T + 1, n), positions, velocities and scalars are finite, indices are in range."""
+        p = self.positions
+        if p.ndim != 3 or p.shape[0] < 1 or p.shape[1] < 1 or p.shape[2] != 2:
+            raise ValueError(f"positions have shape {p.shape}, expected (T + 1, n, 2)")
+        n, last = p.shape[1], p.shape[0] - 1
+        shapes = {"velocities": (self.velocities, p.shape), "starts": (self.starts, (n, 2)),
+                  "goals": (self.goals, (n, 2)), "arrival_steps": (self.arrival_steps, (n,)),
+                  "radii": (self.radii, (n,))}
+        for name, (a, want) in shapes.items():
+            if a.shape != want:
+                raise ValueError(f"{name} have shape {a.shape}, expected {want}")
+        for name in ("positions", "velocities", "starts", "goals"):
+            a = getattr(self, name)
+            if a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+                raise ValueError(f"{name} hold non-finite or non-numeric values")
+        if self.arrival_steps.dtype.kind not in "iu" or (
+                n and (self.arrival_steps.min() < -1 or self.arrival_steps.max() > last)):
+            raise ValueError(f"arrival_steps should be integers in [-1, {last}]")
+        if len(self.policies) != n or (self.robots and len(self.robots) != n):
+            raise ValueError(f"{len(self.policies)} policies and {len(self.robots)} robots for"
+                             f" {n} agents")
+        c = self.contacts
+        if c.dtype.kind not in "fiu" or not np.isfinite(c).all() or (len(c) and (
+                c[:, 0].min() < 0 or c[:, 0].max() > last or c[:, 1].min() < 0
+                or c[:, 1].max() >= n or c[:, 2].min() < -1 or c[:, 2].max() >= n)):
+            raise ValueError("contacts hold steps or agents out of range")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt is {self.dt}, expected a positive number of seconds")
+        if not (np.isfinite(self.goal_radius) and self.goal_radius >= 0):
+            raise ValueError(f"goal_radius is {self.goal_radius}")
+
+    @staticmethod
+    def _from(z: Mapping[str, np.ndarray]) -> Trajectory:
         seed = int(z["seed"])
-        n = np.asarray(z["positions"]).shape[1]
+        shape = np.shape(z["positions"])
+        n = shape[1] if len(shape) > 1 else 0  # (a bad shape is named by check())
         return Trajectory(
             positions=np.asarray(z["positions"]),
             velocities=np.asarray(z["velocities"]),
@@ -142,7 +191,7 @@ class Trajectory:
             goals=np.asarray(z["goals"]),
             dt=float(z["dt"]),
             arrival_steps=np.asarray(z["arrival_steps"]),
-            policies=[str(p) for p in z["policies"]],
+            policies=[str(p) for p in np.atleast_1d(z["policies"])],
             contacts=np.asarray(z["contacts"]).reshape(-1, 4),
             arena=str(z["arena"]),
             goal_radius=float(z["goal_radius"]),
@@ -150,7 +199,7 @@ class Trajectory:
             outline=np.asarray(z["outline"]).reshape(-1, 2) if "outline" in z
             else np.empty((0, 2)),
             seed=None if seed < 0 else seed,
-            robots=[str(r) for r in z["robots"]],
+            robots=[str(r) for r in np.atleast_1d(z["robots"])],
             arrival_rule=str(z["arrival_rule"]) if "arrival_rule" in z else "leave",
             extras={k[6:]: np.asarray(v) for k, v in z.items() if k.startswith("extra_")},
         )
@@ -160,5 +209,5 @@ class Trajectory:
         try:
             with np.load(path, allow_pickle=False) as z:
                 return Trajectory.from_arrays({k: z[k] for k in z.files})
-        except (OSError, KeyError, ValueError) as exc:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ScnError(f"cannot read trajectory {path}: {exc}") from None

@@ -258,6 +258,94 @@ def test_corrupt_files_raise_dataset_error_naming_the_file(corrupt, atrium: Path
         open_dataset(bad)
 
 
+def _attr_edit(key: str, value: object):
+    def edit(f: h5py.File) -> None:
+        f.attrs[key] = value
+    return edit
+
+
+def _array_edit(key: str, value: int):
+    def edit(f: h5py.File) -> None:
+        f[key][0] = value
+    return edit
+
+
+def _relink(make):
+    def edit(f: h5py.File) -> None:
+        del f["positions"]
+        f["positions"] = make(f)
+    return edit
+
+
+# Each made by the fuzz of issue 11's last session; before these checks they were read as
+# good data (wrong windows, a negative seed, infinite arena sizes), ended in an IndexError,
+# TypeError or UnicodeDecodeError, or crashed the reader (the self-referencing virtual dataset).
+BAD_CONTENTS = {
+    "T_p 1000": (_attr_edit("T_p", 1000), "T_p = 1000"),
+    "T_h -1": (_attr_edit("T_h", -1), "'T_h'"),
+    "T_f 0": (_attr_edit("T_f", 0), "T_f = 0"),
+    "K as a float": (_attr_edit("K", 3.0), "'K'"),
+    "negative seed": (_attr_edit("seed", -5), "'seed'"),
+    "n_experiments an array": (_attr_edit("n_experiments", np.array([6, 6])), "'n_experiments'"),
+    "chunk size text": (_attr_edit("chunk_size", "two"), "'chunk_size'"),
+    "chunk size over N_exp": (_attr_edit("chunk_size", 7), "'chunk_size'"),
+    "dt text": (_attr_edit("dt", "0.2"), "dt"),
+    "dt 0.1": (_attr_edit("dt", 0.1), "dt = 0.1"),
+    "explore 2": (_attr_edit("explore", 2.0), "'explore'"),
+    "arena not UTF-8": (_attr_edit("arena", np.void(b"\xff\xfe")), "'arena'"),
+    "robot not UTF-8": (_attr_edit("robot", np.bytes_(b"\xff")), "'robot'"),
+    "arena sizes infinite": (_attr_edit("arena_sizes", '{"radius": 1e400}'), "arena_sizes"),
+    "arena sizes nested": (_attr_edit("arena_sizes", "[" * 100_000), "arena_sizes"),
+    "negative length": (_array_edit("lengths", -3), "'lengths'"),
+    "length past T_MAX": (_array_edit("lengths", 10**6), "'lengths'"),
+    "split 5": (_array_edit("split", 5), "'split'"),
+    "arrival -7": (_array_edit("arrival_steps", -7), "'arrival_steps'"),
+    "soft link loop": (_relink(lambda f: h5py.SoftLink("/positions")), "SoftLink"),
+    "external link": (_relink(lambda f: h5py.ExternalLink("gone.h5", "/x")), "ExternalLink"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_CONTENTS))
+def test_bad_attributes_values_and_links_are_refused_naming_them(case: str, atrium: Path,
+                                                                 tmp_path: Path):
+    edit, match = BAD_CONTENTS[case]
+    bad = tmp_path / "bad.h5"
+    shutil.copy(atrium, bad)
+    with h5py.File(bad, "r+") as f:
+        edit(f)
+    before = _sha(bad)
+    with pytest.raises(DatasetError) as err:
+        open_dataset(bad)
+    assert str(bad) in str(err.value) and match in str(err.value), err.value
+    assert _sha(bad) == before
+
+
+def test_a_virtual_dataset_is_refused_before_it_is_read(atrium: Path, tmp_path: Path):
+    """A virtual ``positions`` that maps the file onto itself crashed h5py (SIGSEGV)."""
+    bad = tmp_path / "bad.h5"
+    shutil.copy(atrium, bad)
+    with h5py.File(bad, "r+") as f:
+        shape, dtype = f["positions"].shape, f["positions"].dtype
+        del f["positions"]
+        layout = h5py.VirtualLayout(shape=shape, dtype=dtype)
+        layout[...] = h5py.VirtualSource(str(bad), "positions", shape=shape)
+        f.create_virtual_dataset("positions", layout)
+    with pytest.raises(DatasetError, match="stored outside the file"):
+        open_dataset(bad)
+
+
+def test_resume_refuses_done_flags_over_unwritten_experiments(tmp_path: Path):
+    out = tmp_path / "d.h5"
+    _run(out, ATRIUM, max_chunks=1)
+    partial = partial_path(out)
+    with h5py.File(partial, "r+") as f:
+        f["done"][...] = True  # chunks 2 and 3 were never written
+    before = _sha(partial)
+    with pytest.raises(DatasetError, match="experiment 2 is flagged done"):
+        _run(out, ATRIUM, resume=True)
+    assert _sha(partial) == before and not out.exists()
+
+
 def test_missing_file(tmp_path: Path):
     with pytest.raises(DatasetError, match="nope.h5"):
         open_dataset(tmp_path / "nope.h5")

@@ -15,6 +15,7 @@ import contextlib
 import hashlib
 import io
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -332,6 +333,27 @@ def test_a_file_that_is_not_a_checkpoint_is_named_as_given(small_dataset: Path,
     assert "notes.txt is not a checkpoint" in line and "notes.txt.safetensors" not in line
 
 
+@pytest.mark.parametrize("text", ["[" * 100_000, '{"a": ' + "9" * 5000 + "}"],
+                         ids=["nested", "huge-integer"])
+def test_a_checkpoint_whose_metadata_is_hostile_json_is_refused(text: str, small_dataset: Path,
+                                                                tmp_path: Path) -> None:
+    """JSON nested 100,000 deep raised RecursionError, a 5,000-digit integer ValueError."""
+    src = Path(__file__).resolve().parents[1] / "assets" / "models"
+    shutil.copy(src / "scn_n3_action.safetensors", tmp_path / "m.safetensors")
+    (tmp_path / "m.json").write_text(text)
+    line = refused(["model", "evaluate", "--agents", "3", "--dataset", str(small_dataset),
+                    "--checkpoint", "m.safetensors"], tmp_path, isolated=False)
+    assert "m.json is unreadable" in line
+
+
+@pytest.mark.parametrize("text", ["a = " + "[" * 100_000, "a = " + "{b = " * 100_000],
+                         ids=["arrays", "inline-tables"])
+def test_a_suite_nested_too_deeply_is_refused(text: str, tmp_path: Path) -> None:
+    (tmp_path / "suite.toml").write_text(text)
+    refused(["sweep", "suite.toml", "--dry-run"], tmp_path, match="nested too deeply",
+            isolated=False)
+
+
 def test_checkpoint_without_a_model_reading_policy_is_refused(tmp_path: Path) -> None:
     refused([*RUN, "--checkpoint", "m.safetensors", "--out", "o"], tmp_path,
             match="--checkpoint is read by policies that need a model", isolated=False)
@@ -564,7 +586,7 @@ def test_a_broken_partial_generation_is_refused_in_one_line(tmp_path: Path) -> N
     proc = in_process([*base, "--out", "c.h5", "--resume"], tmp_path)
     lines = stderr_lines(proc)
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert "corrupt, its chunk size is 0" in lines[0], lines[0]
+    assert "attribute 'chunk_size' should be an integer in [1, 4], holds 0" in lines[0], lines[0]
 
 
 def test_a_partial_with_garbage_metadata_is_refused_not_hung_on(tmp_path: Path,

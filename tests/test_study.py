@@ -340,6 +340,62 @@ def test_bad_input_exits_2_with_one_line(change: list[str], needle: str, checkpo
     assert not out.exists()
 
 
+def _edit_result(key_end: str, make):
+    def edit(study: Path) -> None:
+        path = _runs(study)[0]
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+        for k in [k for k in arrays if k.endswith(key_end)]:
+            arrays[k] = make(arrays[k])
+        np.savez(path, **arrays)
+    return edit
+
+
+def _edit_config(text: str):
+    def edit(study: Path) -> None:
+        (study / "config.json").write_text(text)
+    return edit
+
+
+def _nan_one(a: np.ndarray) -> np.ndarray:
+    a = a.astype(float)
+    a[1, 0, 0] = np.nan
+    return a
+
+
+# Damaged study files found by a fuzz (issue 11's last session): each ended in a traceback
+# (IndexError, TypeError, broadcasting, RecursionError) or was read as good data (NaN).
+DAMAGED = {
+    "positions 1-D": (_edit_result(".positions", lambda a: a.ravel()), "positions"),
+    "positions NaN": (_edit_result(".positions", _nan_one), "non-finite"),
+    "positions of another n": (_edit_result(".positions", lambda a: a[:, :2]), "shape"),
+    "policies 0-d": (_edit_result(".policies", lambda a: np.array("x")), "policies"),
+    "dt 0": (_edit_result(".dt", lambda a: np.float64(0)), "dt"),
+    "format version array": (_edit_result("format_version", lambda a: np.array([1, 1])),
+                             "scenario_000"),
+    "config nested": (_edit_config("[" * 100_000), "nested too deeply"),
+    "config huge integer": (_edit_config('{"seed": ' + "9" * 5000 + "}"), "config.json"),
+    "config sources an int": (_edit_config('{"policy_sources": 3}'), "not a study"),
+}
+
+
+@pytest.mark.parametrize("case", list(DAMAGED))
+def test_a_damaged_study_folder_exits_2_with_one_line(case: str, study: Path, checkpoints: Path,
+                                                      tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    edit, needle = DAMAGED[case]
+    copy = tmp_path / "copy"
+    shutil.copytree(study, copy)
+    edit(copy)
+    before = {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()}
+    code, _, err = _cli(_args(copy, checkpoints), capsys)
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("scn-mujoco: error:") and needle in err, err
+    assert {p: p.read_bytes() for p in copy.rglob("*") if p.is_file()} == before
+
+
 def test_a_planner_failing_at_once_leaves_no_study_behind(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:

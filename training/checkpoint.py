@@ -36,6 +36,7 @@ from safetensors.torch import load_file, save_file
 
 from scn_mujoco.constants import T_H
 from scn_mujoco.errors import CheckpointError
+from scn_mujoco.io import read_json
 from scn_mujoco.topology.tokens import token_names
 
 from .features import ACTION_FEATURES, AGENT_ORDER, POSITION_SCALE, FeatureLayout
@@ -234,9 +235,10 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not sidecar.is_file():
         raise CheckpointError(f"checkpoint {weights} has no metadata file {sidecar.name} beside it")
     try:
-        side = json.loads(sidecar.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"checkpoint metadata {sidecar} is unreadable: {exc}") from exc
+        side = read_json(sidecar)
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint metadata {sidecar} is unreadable: "
+                              f"{str(exc)[:200]}") from exc
     if not isinstance(side, dict) or side.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{sidecar} is not a {CHECKPOINT_FORMAT} checkpoint")
     version = side.get("format_version")

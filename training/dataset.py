@@ -45,8 +45,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from scn_mujoco.arenas import Arena, make_arena
-from scn_mujoco.constants import DT, TIME_LIMIT
-from scn_mujoco.errors import DatasetError
+from scn_mujoco.constants import DT, T_F, T_H, T_P, TIME_LIMIT
+from scn_mujoco.constants import K as K_BRAID
+from scn_mujoco.errors import DatasetError, ScnError
 
 from .examples import STATUS_DROPPED, STATUS_VALID, build_examples
 from .windows import PROJECT_WINDOWS, WindowSpec, label_window_set
@@ -405,28 +406,115 @@ REQUIRED_ATTRS = (
 )
 
 
-def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
-    """Raise DatasetError naming ``path`` unless ``f`` has this module's layout."""
+#: The largest seed a dataset may name (seeds are in [0, 2**63), as on the command line).
+_SEED_LIMIT = 2**63
+
+
+def _text(path: Path, key: str, v: Any) -> str:
+    if isinstance(v, bytes):
+        try:
+            return v.decode()
+        except UnicodeDecodeError:
+            raise DatasetError(f"{path}: attribute {key!r} is not UTF-8 text") from None
+    if not isinstance(v, str):
+        raise DatasetError(f"{path}: attribute {key!r} should be text, holds {_short(v)}")
+    return v
+
+
+def _short(v: Any) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _int(path: Path, f: h5py.File, key: str, lo: int, hi: int | None = None) -> int:
+    v = f.attrs[key]
+    if isinstance(v, np.generic):
+        v = v.item()
+    if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+        want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
+        raise DatasetError(f"{path}: attribute {key!r} should be {want}, holds {_short(v)}")
+    return v
+
+
+def check_attrs(path: Path, f: h5py.File) -> None:
+    """Raise DatasetError naming ``path`` and the attribute unless the file's attributes have
+    the types and values this scn-mujoco makes (its windows T_p, T_f, T_h, K and its dt are
+    the project's constants; counts and seeds are integers in range; texts are UTF-8)."""
     missing = [k for k in REQUIRED_ATTRS if k not in f.attrs]
-    if missing or _attr(f.attrs["format"]) != FORMAT:
+    fmt = f.attrs.get("format")
+    if missing or not isinstance(fmt, (str, bytes)) or _text(path, "format", fmt) != FORMAT:
         raise DatasetError(
             f"{path}: not a scn-mujoco dataset (missing attributes: "
             f"{', '.join(missing) or 'format'})"
         )
-    if int(f.attrs["format_version"]) != FORMAT_VERSION:
+    version = _int(path, f, "format_version", 0)
+    if version != FORMAT_VERSION:
         raise DatasetError(
-            f"{path}: dataset format version {int(f.attrs['format_version'])}, "
-            f"this scn-mujoco reads version {FORMAT_VERSION}"
+            f"{path}: dataset format version {version}, this scn-mujoco reads version "
+            f"{FORMAT_VERSION}"
         )
-    if int(f.attrs["t_max"]) != T_MAX:
-        raise DatasetError(
-            f"{path}: made for {int(f.attrs['t_max'])} samples per experiment, expected {T_MAX}"
-        )
+    t_max = _int(path, f, "t_max", 0)
+    if t_max != T_MAX:
+        raise DatasetError(f"{path}: made for {t_max} samples per experiment, expected {T_MAX}")
+    for key, want in (("T_p", T_P), ("T_f", T_F), ("T_h", T_H), ("K", K_BRAID)):
+        have = _int(path, f, key, 0)
+        if have != want:
+            raise DatasetError(f"{path}: made with {key} = {have}; this scn-mujoco's windows and"
+                               f" labels use {key} = {want}")
+    _int(path, f, "n_agents", 2)
+    n_exp = _int(path, f, "n_experiments", 1)
+    _int(path, f, "seed", 0, _SEED_LIMIT - 1)
+    _int(path, f, "chunk_size", 1, n_exp)  # (made as min(--chunk-size, N_exp))
+    if "dt" in f.attrs:
+        dt = _attr(f.attrs["dt"])
+        if not isinstance(dt, float) or dt != DT:
+            raise DatasetError(f"{path}: made with dt = {_short(dt)}; this scn-mujoco's control"
+                               f" step is {DT} s")
+    if "explore" in f.attrs:
+        ex = _attr(f.attrs["explore"])
+        if not isinstance(ex, (int, float)) or isinstance(ex, bool) or not 0 <= ex <= 1:
+            raise DatasetError(f"{path}: attribute 'explore' should be a probability, holds"
+                               f" {_short(ex)}")
+    for key in ("robot", "robot_sha256"):
+        if key in f.attrs:
+            _text(path, key, f.attrs[key])
+    arena = _text(path, "arena", f.attrs["arena"])
+    try:
+        sizes = json.loads(_text(path, "arena_sizes", f.attrs["arena_sizes"]))
+        if not isinstance(sizes, dict):
+            raise TypeError("not an object")
+        make_arena(arena, **sizes)
+    except (ValueError, TypeError, RecursionError, ScnError) as exc:
+        raise DatasetError(f"{path}: attribute 'arena_sizes' does not make an arena "
+                           f"({_short(str(exc))})") from None
+
+
+def _check_links(path: Path, f: h5py.File, keys: Any) -> None:
+    """Every dataset of the layout must be stored in this file: a soft or external link, a
+    virtual dataset or external storage could point anywhere (itself, /dev/zero, a file that
+    is gone) and h5py follows them, to the point of crashing."""
+    for key in keys:
+        link = f.get(key, getlink=True)
+        if link is None:
+            raise DatasetError(f"{path}: dataset '{key}' is missing")
+        if not isinstance(link, h5py.HardLink):
+            raise DatasetError(f"{path}: '{key}' is a {type(link).__name__}, not a dataset"
+                               " stored in the file")
+        d = f[key]
+        if isinstance(d, h5py.Dataset) and (d.is_virtual or d.external):
+            raise DatasetError(f"{path}: dataset '{key}' is stored outside the file (virtual or"
+                               " external storage)")
+
+
+def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
+    """Raise DatasetError naming ``path`` unless ``f`` has this module's layout."""
+    check_attrs(path, f)
     n, n_exp, K = (int(f.attrs[k]) for k in ("n_agents", "n_experiments", "K"))
-    if "sf_params" not in f or f["sf_params"].ndim != 3 or "fields" not in f["sf_params"].attrs:
+    explore = float(_attr(f.attrs.get("explore", 0.0))) > 0
+    _check_links(path, f, layout(n, n_exp, 1, K, explore))
+    if f["sf_params"].ndim != 3 or "fields" not in f["sf_params"].attrs:
         raise DatasetError(f"{path}: dataset 'sf_params' is missing or malformed")
     n_params = f["sf_params"].shape[2]
-    explore = float(_attr(f.attrs.get("explore", 0.0))) > 0
     for key, (shape, dtype) in layout(n, n_exp, n_params, K, explore).items():
         if key not in f or not isinstance(f[key], h5py.Dataset):
             raise DatasetError(f"{path}: dataset '{key}' is missing")
@@ -436,6 +524,7 @@ def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
                 f"{path}: dataset '{key}' has shape {d.shape} and dtype {d.dtype},"
                 f" expected {shape} {dtype}"
             )
+    _check_values(path, f)
     if require_done:
         done = int(np.count_nonzero(f["done"][()]))
         if done != n_exp:
@@ -443,6 +532,18 @@ def check_file(path: Path, f: h5py.File, *, require_done: bool = True) -> None:
                 f"{path}: incomplete dataset, {done} of {n_exp} experiments done "
                 "(finish it with `dataset generate --resume`)"
             )
+
+
+def _check_values(path: Path, f: h5py.File) -> None:
+    """The per-experiment integers every reader indexes with must be in range (an
+    experiment not yet written holds zeros, which are)."""
+    limits = {"lengths": (0, T_MAX - 1), "arrival_steps": (-1, T_MAX - 1),
+              "robot_contact_steps": (0, T_MAX - 1), "split": (0, 1)}
+    for key, (lo, hi) in limits.items():
+        v = f[key][()]
+        if v.size and (v.min() < lo or v.max() > hi):
+            raise DatasetError(f"{path}: dataset '{key}' holds values outside [{lo}, {hi}]"
+                               f" ({int(v.min())} to {int(v.max())}): the file is corrupt")
 
 
 #: Seconds a child process may take to read an existing file's metadata (a healthy file takes
@@ -509,7 +610,7 @@ def open_dataset(path: str | Path) -> Dataset:
     except DatasetError:
         f.close()
         raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError, RecursionError) as exc:
         f.close()
         raise DatasetError(f"{path}: corrupt dataset file ({_reason(exc)})") from None
 

@@ -382,6 +382,21 @@ def _check_identity(path: Path, f: h5py.File, spec: DatasetSpec, arena: Arena) -
                            + "; ".join(diff[:4]))
 
 
+def _check_written(path: Path, f: h5py.File, spec: DatasetSpec) -> None:
+    """Every experiment flagged done must hold what generation writes: its own scenario seed
+    and at least one recorded step (a ``done`` flag set over unwritten zeros is refused)."""
+    done = np.flatnonzero(f["done"][()])
+    if not len(done):
+        return
+    seeds = f["experiment_seed"][()][done]
+    lengths = f["lengths"][()][done]
+    for e, have, length in zip(done.tolist(), seeds.tolist(), lengths.tolist(), strict=True):
+        if have != experiment_seed(spec.seed, e) or length < 1:
+            raise DatasetError(f"{path}: experiment {e} is flagged done but does not hold its"
+                               " data (its seed or length is wrong), so the file is corrupt;"
+                               " delete it to start again")
+
+
 def _open_existing(path: Path, mode: str) -> h5py.File:
     if not h5py.is_hdf5(path):  # (an empty file would be made one by mode "r+")
         raise DatasetError(f"{path}: exists but is not an HDF5 file (empty or another format);"
@@ -504,8 +519,9 @@ def _generate_locked(
             raise DatasetError(f"{path} exists; refusing to overwrite it (choose another --out, "
                                "or --resume to finish an interrupted generation)")
         with _open_existing(path, "r") as f:
+            check_file(path, f)  # (first: the identity check compares validated attributes)
             _check_identity(path, f, spec, arena)
-            check_file(path, f)
+            _check_written(path, f, spec)
         return GenerationResult(path, True, 0, 0, time.perf_counter() - t0)
     if partial.exists() and not resume:
         raise DatasetError(f"{partial} holds an interrupted generation of {path}; pass --resume "
@@ -515,12 +531,14 @@ def _generate_locked(
         _create_partial(partial, spec, arena, chunk_size)
     written = examples = 0
     with _open_existing(partial, "r+") as f:
-        _check_identity(partial, f, spec, arena)
         check_file(partial, f, require_done=False)
-        c = int(f.attrs["chunk_size"])
-        if c < 1:
-            raise DatasetError(f"{partial}: corrupt, its chunk size is {c}; delete it to start"
-                               " again")
+        _check_identity(partial, f, spec, arena)
+        _check_written(partial, f, spec)
+        c = int(f.attrs["chunk_size"])  # the file's, which may differ from --chunk-size
+        if c > min(chunk_size, spec.n_experiments):
+            check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
+                         * (min(workers, -(-spec.n_experiments // c)) + 1),
+                         f"chunks of {c} experiments (the chunk size {partial} was made with)")
         done = f["done"][()]
         todo = [(a, b) for a, b in chunk_ranges(spec.n_experiments, c) if not done[a:b].all()]
         if max_chunks is not None:

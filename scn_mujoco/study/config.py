@@ -22,6 +22,7 @@ from typing import Any
 from scn_mujoco.arenas import ARENAS
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
+from scn_mujoco.io import read_json
 from scn_mujoco.trajectory import ARRIVAL_RULES
 
 from .experiments import CROWD_LABELS, PlannerSpec
@@ -316,10 +317,11 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
     cfg_path = out / CONFIG_NAME
     if cfg_path.is_file():
         try:
-            old = json.loads(cfg_path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"{cfg_path} is unreadable ({exc}); use another --out") from None
-        if not isinstance(old, dict):
+            old = read_json(cfg_path)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{cfg_path} is unreadable ({str(exc)[:200]}); use another"
+                              " --out") from None
+        if not isinstance(old, dict) or not _sources_ok(old.get(SOURCE_KEY, {})):
             raise ConfigError(f"{cfg_path} is not a study configuration; use another --out")
         keys = IDENTITY_KEYS
         if "robot_sha256" in old:  # the robots are their contents, not the paths naming them
@@ -348,6 +350,14 @@ def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(cfg_path, record)
     return False
+
+
+def _sources_ok(sources: object) -> bool:
+    """True when a recorded ``policy_sources`` has the shape this module writes: names to
+    objects holding the plug-in's ``module`` and ``sha256``."""
+    return isinstance(sources, dict) and all(
+        isinstance(v, dict) and all(isinstance(v.get(k), (str, type(None)))
+                                    for k in ("module", "sha256")) for v in sources.values())
 
 
 def _brief(value: object) -> str:

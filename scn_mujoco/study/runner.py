@@ -210,9 +210,9 @@ def load_result(path: Path, planners: tuple[PlannerSpec, ...]) -> dict[str, Traj
         if int(arrays["format_version"]) != RESULT_FORMAT_VERSION:
             raise ValueError(f"format version {int(arrays['format_version'])}")
         out = {c.key: Trajectory.from_arrays(arrays, f"{c.key}.") for c in conds if c.simulated}
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise ScnError(
-            f"cannot read study result {path} ({exc}); delete it and rerun to redo it"
+            f"cannot read study result {path} ({str(exc)[:200]}); delete it and rerun to redo it"
         ) from None
     for c in conds:
         if not c.simulated:
