@@ -794,3 +794,133 @@ def test_dataset_generate_never_tracebacks(argv: list[str],
     assert code in (0, 2), err
     if code == 2:
         assert len([x for x in err.splitlines() if x.strip()]) == 1, err
+
+
+# --- checkpoints whose two copies of the description agree but were written by hand ---------
+
+def _forge(src: Path, dst: Path, edit, tensors_edit=None) -> None:
+    """Copy checkpoint ``src`` to ``dst`` with its description changed by ``edit`` (a function
+    of the dict), consistently in the weights file and the sidecar, hashes recomputed: what
+    only a deliberate forger or a buggy tool writes, and every reader must still survive."""
+    import json
+
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+
+    from scn_mujoco.training.checkpoint import checkpoint_paths, sha256_file
+
+    weights, sidecar, optim = checkpoint_paths(src)
+    out_w, out_side, out_optim = checkpoint_paths(dst)
+    side = json.loads(sidecar.read_text())
+    with safe_open(str(weights), framework="pt") as f:
+        tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+        info = dict(f.metadata())
+    meta = json.loads(info["meta"])
+    edit(meta)
+    if tensors_edit is not None:
+        tensors_edit(tensors)
+    info["meta"] = json.dumps(meta, sort_keys=True)
+    save_file(tensors, str(out_w), info)
+    new_side = {**meta, **{k: side[k] for k in side if k.endswith(("_sha256", "_file"))}}
+    new_side["weights_file"], new_side["weights_sha256"] = out_w.name, sha256_file(out_w)
+    if optim.is_file() and optim != out_optim:
+        shutil.copy(optim, out_optim)
+    out_side.write_text(json.dumps(new_side))
+
+
+def _set(path: str, value):
+    def edit(meta: dict) -> None:
+        *head, last = path.split(".")
+        d = meta
+        for k in head:
+            d = d[k]
+        if value is KeyError:
+            del d[last]
+        else:
+            d[last] = value
+    return edit
+
+
+FORGED = {
+    "n a float": (_set("n", 3.0), "n should be"),
+    "n missing": (_set("n", KeyError), "n should be"),
+    "with_action text": (_set("with_action", "yes"), "with_action"),
+    "hidden text": (_set("hyperparameters.hidden", "80x"), "hyperparameters.hidden"),
+    "hyperparameters a list": (_set("hyperparameters", [80]), "hyperparameters"),
+    "windows missing": (_set("windows", KeyError), "windows"),
+    "K 0": (_set("windows.K", 0), "windows.K"),
+    "datasets text": (_set("datasets", "x"), "datasets"),
+    "metrics text": (_set("metrics", "x"), "metrics"),
+    "training a list": (_set("training", []), "training"),
+}
+
+
+@pytest.mark.parametrize("case", list(FORGED))
+def test_a_forged_checkpoint_description_is_refused(case: str, small_dataset: Path,
+                                                    tmp_path: Path) -> None:
+    """Each was a KeyError, ValueError, TypeError or RuntimeError (K = 0), or was accepted."""
+    edit, match = FORGED[case]
+    src = Path(__file__).resolve().parents[1] / "assets" / "models" / "scn_n3_action"
+    _forge(src.with_suffix(".safetensors"), tmp_path / "m.safetensors", edit)
+    line = refused(["model", "evaluate", "--agents", "3", "--dataset", str(small_dataset),
+                    "--checkpoint", "m.safetensors"], tmp_path, isolated=False)
+    assert "m.safetensors" in line and match in line, line
+
+
+@pytest.fixture(scope="module")
+def resumable(small_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 1-epoch checkpoint of a run of 2 epochs, with its optimizer state."""
+    d = tmp_path_factory.mktemp("resumable")
+    proc = cli(["train", "--agents", "3", "--dataset", str(small_dataset), "--out",
+                "m.safetensors", "--epochs", "1", "--batch-size", "64", "--threads", "1"], d)
+    assert proc.returncode == 0, proc.stderr
+    return d / "m.safetensors"
+
+
+FORGED_STATES = {
+    "epoch -1": (_set("training.state.epoch", -1), "epoch"),
+    "steps text": (_set("training.state.steps", "x"), "steps"),
+    "best loss text": (_set("training.state.best_loss", "low"), "best_loss"),
+    "history a number": (_set("training.state.history", 3), "history"),
+    "rng garbage": (_set("training.state.rng", "!!not base64!!"), "rng"),
+    "batch past the epoch": (_set("training.state.batch", 10**9), "batch 1000000000"),
+    "max_examples -5": (_set("training.options.max_examples", -5), "--max-examples"),
+    "datasets a number": (_set("training.options.dataset", 3), "dataset 3"),
+    "lr text": (_set("training.options.lr", "fast"), "records options"),
+}
+
+
+@pytest.mark.parametrize("case", list(FORGED_STATES))
+def test_a_resume_of_a_forged_training_state_is_refused(case: str, resumable: Path,
+                                                        small_dataset: Path,
+                                                        tmp_path: Path) -> None:
+    """Each ended in a TypeError or ValueError, or resumed into nonsense (a batch past the
+    epoch's end trained nothing and wrote loss 0)."""
+    edit, match = FORGED_STATES[case]
+    _forge(resumable, tmp_path / "m.safetensors", edit)
+    args = ["train", "--resume", "--out", "m.safetensors", "--epochs", "2", "--dataset",
+            str(small_dataset), "--threads", "1"]
+    if case != "batch past the epoch":
+        line = refused(args, tmp_path, isolated=False)
+    else:  # found once the data are loaded, so after their progress lines
+        before = tree(tmp_path)
+        proc = in_process(args, tmp_path)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        line = stderr_lines(proc)[-1]
+        assert line.startswith("scn-mujoco: error:") and tree(tmp_path) == before
+    assert match in line, line
+
+
+def test_a_checkpoint_with_integer_weights_is_refused(small_dataset: Path, tmp_path: Path) -> None:
+    """Integer tensors of the right shapes were cast silently into the model."""
+    def to_int(tensors: dict) -> None:
+        k = sorted(tensors)[0]
+        tensors[k] = tensors[k].round().to(torch.int32)
+
+    import torch
+
+    src = Path(__file__).resolve().parents[1] / "assets" / "models" / "scn_n3_action"
+    _forge(src.with_suffix(".safetensors"), tmp_path / "m.safetensors", lambda m: None, to_int)
+    line = refused(["model", "evaluate", "--agents", "3", "--dataset", str(small_dataset),
+                    "--checkpoint", "m.safetensors"], tmp_path, isolated=False)
+    assert "dtype torch.int32, expected torch.float32" in line, line

@@ -263,7 +263,63 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
             f"checkpoint metadata {sidecar} does not match the description inside {weights.name} "
             "(edited?)"
         )
+    check_description(weights, side)
     return side
+
+
+#: The largest sizes a checkpoint may describe (``train --hidden`` is bounded at 4,096; the
+#: windows are counted in control steps of a 60 s episode).
+_MAX_SIZE = 4096
+_MAX_STEPS = 301
+
+
+def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
+    """CheckpointError naming ``weights`` and the entry unless ``meta`` has the types and ranges
+    :func:`build_meta` writes: a checkpoint whose two copies of the description agree can still
+    have been written by hand, and every reader indexes with these values."""
+    def bad(key: str, want: str) -> CheckpointError:
+        got = repr(_get(meta, key))
+        return CheckpointError(f"checkpoint {weights}: {key} should be {want}, holds "
+                               f"{got if len(got) <= 60 else got[:57] + '...'}")
+
+    def integer(key: str, lo: int, hi: int) -> None:
+        v = _get(meta, key)
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            raise bad(key, f"an integer in [{lo}, {hi}]")
+
+    for key, kind in (("hyperparameters", dict), ("windows", dict), ("feature_layout", dict),
+                      ("datasets", list), ("metrics", dict), ("training", dict),
+                      ("vocabulary", list)):
+        if not isinstance(meta.get(key, kind()), kind):
+            raise bad(key, f"a JSON {'object' if kind is dict else 'array'}")
+    for key in ("hyperparameters", "windows"):
+        if key not in meta:
+            raise CheckpointError(f"checkpoint {weights}: its description has no {key}")
+    integer("n", 2, 64)
+    if not isinstance(meta.get("with_action"), bool):
+        raise bad("with_action", "true or false")
+    for key in ("hidden", "embedding_dim"):
+        integer(f"hyperparameters.{key}", 1, _MAX_SIZE)
+    integer("hyperparameters.layers", 1, 64)
+    dropout = _get(meta, "hyperparameters.dropout")
+    if isinstance(dropout, bool) or not isinstance(dropout, (int, float)) \
+            or not 0 <= dropout < 1:
+        raise bad("hyperparameters.dropout", "a probability in [0, 1)")
+    integer("windows.T_p", 1, _MAX_STEPS)
+    integer("windows.T_f", 1 if meta["with_action"] else 0, _MAX_STEPS)
+    integer("windows.K", 1, _MAX_STEPS)
+    if not all(isinstance(d, dict) for d in meta.get("datasets", [])):
+        raise bad("datasets", "an array of objects")
+    groups = meta.get("optimizer_param_groups", [])
+    if not isinstance(groups, list) or not all(isinstance(g, dict) for g in groups):
+        raise bad("optimizer_param_groups", "an array of objects")
+
+
+def _get(meta: Mapping[str, Any], dotted: str) -> Any:
+    v: Any = meta
+    for part in dotted.split("."):
+        v = v.get(part) if isinstance(v, dict) else None
+    return v
 
 
 def load_checkpoint(
@@ -347,6 +403,9 @@ def load_checkpoint(
                 f"checkpoint {weights}: tensor {k} has shape {tuple(state[k].shape)}, "
                 f"expected {tuple(v.shape)}"
             )
+        if state[k].dtype != v.dtype:
+            raise CheckpointError(f"checkpoint {weights}: tensor {k} has dtype {state[k].dtype},"
+                                  f" expected {v.dtype}")
         if state[k].is_floating_point() and not torch.isfinite(state[k]).all():
             raise CheckpointError(f"checkpoint {weights}: tensor {k} holds NaN or infinite"
                                   " values; such a model cannot score anything")
@@ -391,8 +450,15 @@ def load_optimizer_state(path: str | os.PathLike[str], optimizer: torch.optim.Op
         raise CheckpointError(f"optimizer state {optim_path} is unreadable: {exc}") from exc
     state: dict[int, dict[str, torch.Tensor]] = {}
     for name, t in flat.items():
-        _, idx, key = name.split(".", 2)
+        head, idx, key = (*name.split(".", 2), "", "")[:3]
+        if head != "state" or not idx.isdigit() or not key:
+            raise CheckpointError(f"optimizer state {optim_path} holds a tensor {name[:60]!r},"
+                                  " not one of the form state.INDEX.NAME")
         state.setdefault(int(idx), {})[key] = t
+    n_params = sum(len(g["params"]) for g in optimizer.param_groups)
+    if not set(state) <= set(range(n_params)):
+        raise CheckpointError(f"optimizer state {optim_path} holds state for parameter"
+                              f" {max(state)}; the model has {n_params}")
     try:
         optimizer.load_state_dict({"state": state, "param_groups": meta["optimizer_param_groups"]})
     except (ValueError, KeyError, RuntimeError) as exc:

@@ -201,6 +201,7 @@ def _resolve_options(args: argparse.Namespace, out: Path, meta: dict[str, Any] |
     if not isinstance(recorded, dict) or set(recorded) != set(TRAIN_OPTIONS):
         raise CheckpointError(f"--resume: checkpoint {out} records no training options "
                               "(written by an older trainer); train it again into a new --out")
+    _check_recorded_options(recorded, out)
     for k, v in given.items():
         if v is None or k == "epochs" or v == recorded[k]:
             continue
@@ -219,6 +220,29 @@ def _resolve_options(args: argparse.Namespace, out: Path, meta: dict[str, Any] |
     if given["dataset"]:
         opts["dataset"] = given["dataset"]
     return opts
+
+
+def _check_recorded_options(recorded: dict[str, Any], out: Path) -> None:
+    """CheckpointError unless the options a checkpoint records are ones ``train`` accepts."""
+    from scn_mujoco.errors import CheckpointError
+
+    problem = None
+    try:
+        _check_train_options(recorded)
+    except (ConfigError, TypeError) as exc:
+        problem = str(exc)
+    files = recorded["dataset"]
+    if not (isinstance(files, list) and files and all(isinstance(p, str) for p in files)):
+        problem = f"dataset {str(files)[:60]} is not a list of files"
+    for k in ("no_action", "explored_only"):
+        if not isinstance(recorded[k], bool):
+            problem = f"{k} {str(recorded[k])[:60]} is not true or false"
+    for k in ("windows", "action_features"):
+        if not isinstance(recorded[k], str):
+            problem = f"{k} {str(recorded[k])[:60]} is not text"
+    if problem is not None:
+        raise CheckpointError(f"--resume: checkpoint {out} records options train would refuse"
+                              f" ({problem})")
 
 
 def _check_same_data(ds: Any, recorded: dict[str, Any], out: Path) -> None:

@@ -450,6 +450,9 @@ def run_epoch(run: _Run, max_steps: int | None, save_every_s: float | None, prog
     """
     s, c, model, opt = run.state, run.config, run.model, run.optimizer
     batches = _batches(run.data.sizes, c.batch_size, np.random.default_rng([c.seed, s.epoch]))
+    if s.batch > len(batches):
+        raise CheckpointError(f"the checkpoint records batch {s.batch} of an epoch of"
+                              f" {len(batches)} batches: it was not trained on these data")
     if s.batch == 0:
         torch.manual_seed(c.seed * 1_000_003 + s.epoch + 1)
     else:

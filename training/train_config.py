@@ -163,6 +163,15 @@ class TrainState:
         names = {f.name for f in fields(cls)}
         if not isinstance(d, dict) or set(d) - names:
             raise CheckpointError(f"{where} records no usable training state")
+        for f in fields(cls):
+            if f.name in d and not _of_type(d[f.name], str(f.type)):
+                shown = repr(d[f.name])
+                raise CheckpointError(f"{where}: training state {f.name} should be {f.type}"
+                                      f" (>= 0), holds {shown[:60]}")
+        for key in ("rng", "rng_cuda"):
+            if d.get(key) and not _is_rng_state(d[key], cpu=key == "rng"):
+                raise CheckpointError(f"{where}: training state {key} is not a recorded torch"
+                                      " RNG state")
         out = cls(**d)
         out.history = list(out.history)
         return out
@@ -186,6 +195,31 @@ class TrainState:
             torch.set_rng_state(_unb64(self.rng))
         if self.rng_cuda and device is not None and device.type == "cuda":
             torch.cuda.set_rng_state(_unb64(self.rng_cuda), device)
+
+
+def _of_type(v: Any, kind: str) -> bool:
+    """``v`` is a JSON value of a field annotated ``kind`` (counts and sums are >= 0)."""
+    if kind.endswith(" | None"):
+        return v is None or _of_type(v, kind[:-7])
+    if kind == "int":
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+    if kind == "float":
+        return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                and v >= 0)
+    if kind == "str":
+        return isinstance(v, str)
+    if kind.startswith("list["):
+        return isinstance(v, list) and all(isinstance(x, dict) for x in v)
+    raise AssertionError(f"TrainState field type {kind} has no check")
+
+
+def _is_rng_state(text: str, cpu: bool) -> bool:
+    """``text`` decodes to a torch RNG state (for the CPU: of this torch's size)."""
+    try:
+        raw = base64.b64decode(text, validate=True)
+    except (ValueError, TypeError):
+        return False
+    return not cpu or len(raw) == torch.get_rng_state().numel()
 
 
 def _b64(state: torch.Tensor) -> str:
