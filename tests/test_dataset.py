@@ -459,3 +459,18 @@ def test_explore_dataset_records_which_windows_have_counterfactual_actions(
     _assert_same(part, out)
     with h5py.File(part, "r") as f, h5py.File(out, "r") as g:
         np.testing.assert_array_equal(f["explore_start"][()], g["explore_start"][()])
+
+
+def test_a_refused_partial_is_left_byte_for_byte(tmp_path: Path):
+    """Checked read-only: opening it read-write to check it rewrote bytes of a partial whose
+    ``positions`` is an external link to a missing file (found by a fuzz)."""
+    out = tmp_path / "d.h5"
+    _run(out, ATRIUM, max_chunks=1)
+    partial = partial_path(out)
+    with h5py.File(partial, "r+") as f:
+        del f["positions"]
+        f["positions"] = h5py.ExternalLink("gone.h5", "/positions")
+    before = _sha(partial)
+    with pytest.raises(DatasetError, match="ExternalLink"):
+        _run(out, ATRIUM, resume=True)
+    assert _sha(partial) == before and not out.exists()

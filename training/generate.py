@@ -530,10 +530,11 @@ def _generate_locked(
         path.parent.mkdir(parents=True, exist_ok=True)
         _create_partial(partial, spec, arena, chunk_size)
     written = examples = 0
-    with _open_existing(partial, "r+") as f:
+    with _open_existing(partial, "r") as f:  # checked read-only: a refused file stays as it is
         check_file(partial, f, require_done=False)
         _check_identity(partial, f, spec, arena)
         _check_written(partial, f, spec)
+    with _open_existing(partial, "r+") as f:
         c = int(f.attrs["chunk_size"])  # the file's, which may differ from --chunk-size
         if c > min(chunk_size, spec.n_experiments):
             check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
