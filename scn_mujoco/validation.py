@@ -120,6 +120,13 @@ def check_fps(fps: int | None, option: str = "--fps") -> None:
         check_count(fps, option, high=FPS_MAX, why="playback is real time")
 
 
+def brief(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters: how errors show a value read from a file
+    (which may be a megabyte of garbage)."""
+    r = repr(value)
+    return r if len(r) <= limit else r[:limit - 3] + "..."
+
+
 def human_bytes(n: float) -> str:
     """``n`` bytes as a short human-readable figure (binary units)."""
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):

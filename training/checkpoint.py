@@ -38,6 +38,7 @@ from scn_mujoco.constants import T_H
 from scn_mujoco.errors import CheckpointError
 from scn_mujoco.io import read_json
 from scn_mujoco.topology.tokens import token_names
+from scn_mujoco.validation import brief
 
 from .features import ACTION_FEATURES, AGENT_ORDER, POSITION_SCALE, FeatureLayout
 from .model import ModelConfig, TopologyPredictor
@@ -278,9 +279,8 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
     :func:`build_meta` writes: a checkpoint whose two copies of the description agree can still
     have been written by hand, and every reader indexes with these values."""
     def bad(key: str, want: str) -> CheckpointError:
-        got = repr(_get(meta, key))
         return CheckpointError(f"checkpoint {weights}: {key} should be {want}, holds "
-                               f"{got if len(got) <= 60 else got[:57] + '...'}")
+                               f"{brief(_get(meta, key))}")
 
     def integer(key: str, lo: int, hi: int) -> None:
         v = _get(meta, key)

@@ -48,6 +48,7 @@ from scn_mujoco.arenas import Arena, make_arena
 from scn_mujoco.constants import DT, T_F, T_H, T_P, TIME_LIMIT
 from scn_mujoco.constants import K as K_BRAID
 from scn_mujoco.errors import DatasetError, ScnError
+from scn_mujoco.validation import brief
 
 from .examples import STATUS_DROPPED, STATUS_VALID, build_examples
 from .windows import PROJECT_WINDOWS, WindowSpec, label_window_set
@@ -417,13 +418,8 @@ def _text(path: Path, key: str, v: Any) -> str:
         except UnicodeDecodeError:
             raise DatasetError(f"{path}: attribute {key!r} is not UTF-8 text") from None
     if not isinstance(v, str):
-        raise DatasetError(f"{path}: attribute {key!r} should be text, holds {_short(v)}")
+        raise DatasetError(f"{path}: attribute {key!r} should be text, holds {brief(v)}")
     return v
-
-
-def _short(v: Any) -> str:
-    r = repr(v)
-    return r if len(r) <= 60 else r[:57] + "..."
 
 
 def _int(path: Path, f: h5py.File, key: str, lo: int, hi: int | None = None) -> int:
@@ -432,7 +428,7 @@ def _int(path: Path, f: h5py.File, key: str, lo: int, hi: int | None = None) -> 
         v = v.item()
     if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
         want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
-        raise DatasetError(f"{path}: attribute {key!r} should be {want}, holds {_short(v)}")
+        raise DatasetError(f"{path}: attribute {key!r} should be {want}, holds {brief(v)}")
     return v
 
 
@@ -468,13 +464,13 @@ def check_attrs(path: Path, f: h5py.File) -> None:
     if "dt" in f.attrs:
         dt = _attr(f.attrs["dt"])
         if not isinstance(dt, float) or dt != DT:
-            raise DatasetError(f"{path}: made with dt = {_short(dt)}; this scn-mujoco's control"
+            raise DatasetError(f"{path}: made with dt = {brief(dt)}; this scn-mujoco's control"
                                f" step is {DT} s")
     if "explore" in f.attrs:
         ex = _attr(f.attrs["explore"])
         if not isinstance(ex, (int, float)) or isinstance(ex, bool) or not 0 <= ex <= 1:
             raise DatasetError(f"{path}: attribute 'explore' should be a probability, holds"
-                               f" {_short(ex)}")
+                               f" {brief(ex)}")
     for key in ("robot", "robot_sha256"):
         if key in f.attrs:
             _text(path, key, f.attrs[key])
@@ -486,7 +482,7 @@ def check_attrs(path: Path, f: h5py.File) -> None:
         make_arena(arena, **sizes)
     except (ValueError, TypeError, RecursionError, ScnError) as exc:
         raise DatasetError(f"{path}: attribute 'arena_sizes' does not make an arena "
-                           f"({_short(str(exc))})") from None
+                           f"({brief(str(exc))})") from None
 
 
 def _check_links(path: Path, f: h5py.File, keys: Any) -> None:
@@ -573,8 +569,11 @@ def probe_file(path: Path, *, what: str = "if no other process is using it, dele
     deaf to SIGINT (found by a fuzz); a child can be killed out of that. Raises DatasetError
     naming the file when the read fails or does not finish in :data:`PROBE_TIMEOUT_S`; ``what``
     ends the message with what the user may do about it. Costs about 0.3 s (the child's
-    ``import h5py``).
+    ``import h5py``). A file that is not HDF5 at all (empty, another format) is refused first.
     """
+    if not h5py.is_hdf5(path):
+        raise DatasetError(f"{path}: exists but is not an HDF5 file (empty or another format);"
+                           f" {what}")
     try:
         proc = subprocess.run([sys.executable, "-c", _PROBE_CODE, str(path)],
                               capture_output=True, text=True, timeout=PROBE_TIMEOUT_S)
@@ -597,8 +596,6 @@ def open_dataset(path: str | Path) -> Dataset:
         raise DatasetError(f"{path}: no such dataset file")
     if not path.is_file():
         raise DatasetError(f"{path}: not a dataset file (a folder, device or pipe)")
-    if not h5py.is_hdf5(path):
-        raise DatasetError(f"{path}: not a readable HDF5 file (empty or another format)")
     probe_file(path, what="regenerate it with `dataset generate`")
     try:
         f = h5py.File(path, "r")

@@ -203,17 +203,22 @@ def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: in
     arena = make_arena(spec.arena)
     scenario_from_seed(arena, spec.n_agents, experiment_seed(spec.seed, 0))  # fits the arena?
     check_fits(_robot(spec.robot), arena, MIN_SEPARATION)
-    c = min(chunk_size, spec.n_experiments)
-    in_flight = min(workers, -(-spec.n_experiments // c)) + 1  # + the main process's copy
-    check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
-                 * in_flight,
-                 f"{in_flight - 1} chunk(s) of {c} experiments in flight (--workers,"
-                 " --chunk-size)")
+    _check_chunk_memory(spec, workers, min(chunk_size, spec.n_experiments),
+                        "--workers, --chunk-size")
     if not path.exists() and not partial_path(path).exists():
         check_free_disk(path, file_bytes(spec.n_agents, spec.n_experiments, spec.explore > 0)
                         + FILE_OVERHEAD,
                         f"the dataset of {spec.n_experiments} experiments of {spec.n_agents}"
                         " agents (preallocated)")
+
+
+def _check_chunk_memory(spec: DatasetSpec, workers: int, c: int, why: str) -> None:
+    """ConfigError unless the chunks of ``c`` experiments in flight fit the available memory
+    (``min(workers, chunks)`` of them, plus the main process's copy); ``why`` names what set
+    their size."""
+    in_flight = min(workers, -(-spec.n_experiments // c)) + 1
+    check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
+                 * in_flight, f"{in_flight - 1} chunk(s) of {c} experiments in flight ({why})")
 
 
 def partial_path(path: Path) -> Path:
@@ -397,13 +402,12 @@ def _check_written(path: Path, f: h5py.File, spec: DatasetSpec) -> None:
                                " delete it to start again")
 
 
-def _open_existing(path: Path, mode: str) -> h5py.File:
-    if not h5py.is_hdf5(path):  # (an empty file would be made one by mode "r+")
-        raise DatasetError(f"{path}: exists but is not an HDF5 file (empty or another format);"
-                           " if no other generation is using it, delete it or choose another"
-                           " output")
-    probe_file(path, what="if no other generation is using it, delete it or choose another"
-                          " output")
+def _open_existing(path: Path, mode: str, *, probe: bool = True) -> h5py.File:
+    """Open an existing output; ``probe``: read its metadata in a child first (and refuse a
+    file that is not HDF5, which mode "r+" would otherwise take, empty, as a new one)."""
+    if probe:
+        probe_file(path, what="if no other generation is using it, delete it or choose another"
+                              " output")
     try:
         return h5py.File(path, mode)
     except OSError as exc:
@@ -534,12 +538,10 @@ def _generate_locked(
         check_file(partial, f, require_done=False)
         _check_identity(partial, f, spec, arena)
         _check_written(partial, f, spec)
-    with _open_existing(partial, "r+") as f:
+    with _open_existing(partial, "r+", probe=False) as f:  # (probed and checked just above)
         c = int(f.attrs["chunk_size"])  # the file's, which may differ from --chunk-size
         if c > min(chunk_size, spec.n_experiments):
-            check_memory(_CHUNK_MEMORY_FACTOR * file_bytes(spec.n_agents, c, spec.explore > 0)
-                         * (min(workers, -(-spec.n_experiments // c)) + 1),
-                         f"chunks of {c} experiments (the chunk size {partial} was made with)")
+            _check_chunk_memory(spec, workers, c, f"the chunk size {partial} was made with")
         done = f["done"][()]
         todo = [(a, b) for a, b in chunk_ranges(spec.n_experiments, c) if not done[a:b].all()]
         if max_chunks is not None:

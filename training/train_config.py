@@ -22,6 +22,7 @@ import torch
 
 from scn_mujoco.constants import K as K_DEFAULT
 from scn_mujoco.errors import CheckpointError, ConfigError
+from scn_mujoco.validation import brief
 
 from .features import ACTION_FEATURES
 from .model import ModelConfig
@@ -165,9 +166,8 @@ class TrainState:
             raise CheckpointError(f"{where} records no usable training state")
         for f in fields(cls):
             if f.name in d and not _of_type(d[f.name], str(f.type)):
-                shown = repr(d[f.name])
                 raise CheckpointError(f"{where}: training state {f.name} should be {f.type}"
-                                      f" (>= 0), holds {shown[:60]}")
+                                      f" (>= 0), holds {brief(d[f.name])}")
         for key in ("rng", "rng_cuda"):
             if d.get(key) and not _is_rng_state(d[key], cpu=key == "rng"):
                 raise CheckpointError(f"{where}: training state {key} is not a recorded torch"
