@@ -17,18 +17,27 @@ a robot whose physics diverges or warns, or that travels less than ``DRY_RUN_MIN
 gear, a huge mass for its force range, a tiny kv), is refused with the reason. Whether a robot
 fits an arena (footprint versus start spacing, wall clearance of the starts and the corridor
 width) is :func:`check_fits`, called where the arena is known.
+
+Before dm_control reads a file (its reader has no bounds), :func:`_prescan` checks its size, the
+files it names (every ``<include>`` and every ``file*`` attribute of meshes, textures, height
+fields and skins must be a regular file of bounded size: ``/dev/zero`` would be read forever),
+its element count (dm_control's writer names unnamed elements by searching their siblings, so
+thousands of unnamed geoms take minutes) and the grids it asks MuJoCo to allocate.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
+import stat
 from importlib import resources
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from dm_control import mjcf
+from lxml import etree
 
 from scn_mujoco.constants import PHYSICS_TIMESTEP
 from scn_mujoco.errors import RobotContractError
@@ -95,10 +104,130 @@ def robot_path(name_or_path: str | Path) -> Path:
     return path
 
 
+#: Bounds of :func:`_prescan`: the largest MJCF file (each, includes too) and asset file [bytes],
+#: all of a robot's assets together [bytes], the most elements (includes counted in), the most
+#: unnamed elements of one tag, the deepest include chain, and the most cells of a height field
+#: (nrow x ncol) or texture (width x height). Menagerie's largest robots hold a few hundred
+#: elements and meshes of a few MiB.
+MAX_MJCF_BYTES = 16 * 2**20
+MAX_ASSET_BYTES = 128 * 2**20
+MAX_ASSETS_TOTAL_BYTES = 512 * 2**20
+MAX_ELEMENTS = 5_000
+MAX_UNNAMED_PER_TAG = 500
+MAX_INCLUDE_DEPTH = 8
+MAX_GRID_CELLS = 2**24
+
+#: Asset folders of ``<compiler>``, where dm_control looks for ``file`` attributes.
+_ASSET_DIRS = ("meshdir", "texturedir", "assetdir")
+
+
+def _regular_file(path: str, limit: int, what: str, where: str) -> int:
+    """Size of ``path`` [bytes]; RobotContractError unless it is a regular file within ``limit``."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return 0  # absent or unreadable: dm_control's own error names it
+    if not stat.S_ISREG(info.st_mode):
+        raise RobotContractError(f"{where}: {what} {path} is not a regular file (a folder, device"
+                                 " or pipe)")
+    if info.st_size > limit:
+        raise RobotContractError(f"{where}: {what} {path} has {info.st_size:,} bytes, more than"
+                                 f" the {limit // 2**20} MiB a robot's file may have")
+    return info.st_size
+
+
+def _whole(text: str | None) -> int:
+    try:
+        return max(0, int(float(text))) if text is not None else 0
+    except (ValueError, OverflowError):
+        return 0  # not a number: the schema refuses it
+
+
+def _prescan(path: Path) -> None:
+    """Check ``path`` and the files it names are bounded before dm_control reads them.
+
+    Raises RobotContractError naming the file and the bound; a file that is not XML passes (the
+    MJCF reader that follows says why, with the bounds on its size already checked).
+    """
+    where = f"robot file {path}"
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+    counts = {"elements": 0, "assets": 0}
+    unnamed: dict[str, int] = {}
+
+    def scan(file: str, chain: tuple[str, ...]) -> None:
+        _regular_file(file, MAX_MJCF_BYTES, "MJCF file", where)
+        try:
+            root = etree.parse(file, parser).getroot()
+        except (OSError, etree.LxmlError, ValueError):
+            return
+        if root is None:
+            return
+        folder = os.path.dirname(file)
+        compiler = root.find("compiler")
+        bases = [""] + [compiler.get(d) for d in _ASSET_DIRS
+                        if compiler is not None and compiler.get(d)]
+        for element in root.iter(tag=etree.Element):
+            counts["elements"] += 1
+            if counts["elements"] > MAX_ELEMENTS:
+                raise RobotContractError(f"{where}: more than {MAX_ELEMENTS:,} MJCF elements"
+                                         " (includes counted in): too big for a robot")
+            tag = str(element.tag)
+            if element.get("name") is None:
+                unnamed[tag] = unnamed.get(tag, 0) + 1
+                if unnamed[tag] > MAX_UNNAMED_PER_TAG:
+                    raise RobotContractError(
+                        f"{where}: more than {MAX_UNNAMED_PER_TAG} unnamed <{tag}> elements"
+                        " (writing the model names each by a search of its siblings, which is"
+                        " quadratic); name them or merge them")
+            cells = {"hfield": ("nrow", "ncol"), "texture": ("width", "height")}.get(tag)
+            if cells and _whole(element.get(cells[0])) * _whole(element.get(cells[1])) \
+                    > MAX_GRID_CELLS:
+                raise RobotContractError(
+                    f"{where}: <{tag}> {element.get('name') or '(unnamed)'} asks for"
+                    f" {element.get(cells[0])} x {element.get(cells[1])} cells, more than"
+                    f" {MAX_GRID_CELLS:,}")
+            for key, value in element.attrib.items():
+                if not str(key).startswith("file") or not value:
+                    continue
+                if tag == "include":
+                    target = os.path.realpath(os.path.join(folder, value))
+                    if target in chain or len(chain) >= MAX_INCLUDE_DEPTH:
+                        raise RobotContractError(
+                            f"{where}: <include file={value!r}> "
+                            + ("includes a file that includes it" if target in chain else
+                               f"goes more than {MAX_INCLUDE_DEPTH} includes deep"))
+                    scan(target, (*chain, target))
+                    continue
+                for base in bases:
+                    counts["assets"] += _regular_file(os.path.join(folder, base, value),
+                                                      MAX_ASSET_BYTES, f"<{tag}> file", where)
+                if counts["assets"] > MAX_ASSETS_TOTAL_BYTES:
+                    raise RobotContractError(f"{where}: its asset files hold more than"
+                                             f" {MAX_ASSETS_TOTAL_BYTES // 2**20} MiB")
+
+    scan(str(path), (os.path.realpath(path),))
+
+
+def _check_numbers(root: mjcf.RootElement, where: str) -> None:
+    """RobotContractError if a numeric attribute holds a NaN: MuJoCo reads some as "not given"
+    (``mass="nan"`` compiles to the density's mass), a robot its author did not write."""
+    stack: list[mjcf.Element] = [root]
+    while stack:
+        element = stack.pop()
+        stack.extend(element.all_children())
+        for key, value in element.get_attributes().items():
+            if isinstance(value, (float, np.floating, np.ndarray)):
+                numbers = np.asarray(value)
+                if numbers.dtype.kind == "f" and np.isnan(numbers).any():
+                    name = getattr(element, "name", None) or "(unnamed)"
+                    raise RobotContractError(f"{where}: <{element.tag}> {name} has {key} NaN")
+
+
 def _axis(joint: mjcf.Element) -> np.ndarray:
     axis = joint.axis if joint.axis is not None else np.array([0.0, 0.0, 1.0])
     axis = np.asarray(axis, dtype=float)
-    return axis / max(np.linalg.norm(axis), 1e-12)
+    with np.errstate(over="ignore", invalid="ignore"):  # an axis of 1e400 reads as inf
+        return axis / max(np.linalg.norm(axis), 1e-12)
 
 
 def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
@@ -107,11 +236,14 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
     ``dry_run=False`` skips :func:`_dry_run` (tests of the simulation's own fault detection).
     """
     path = robot_path(name_or_path)
+    _prescan(path)
     try:
         root = mjcf.from_path(str(path))
     except Exception as exc:  # lxml / mjcf schema errors of many types
-        raise RobotContractError(f"robot file {path} is not valid MJCF: {exc}") from None
+        reason = str(exc) or type(exc).__name__
+        raise RobotContractError(f"robot file {path} is not valid MJCF: {reason}") from None
     where = f"robot file {path}"
+    _check_numbers(root, where)
     bodies = root.worldbody.get_children("body")
     if len(bodies) != 1:
         raise RobotContractError(

@@ -122,16 +122,19 @@ ROBOTS = {
     "mild_negative_damping": dict(jx='damping="-500"', radius=0.2, mass=10,
                                   actuators=_VELOCITY.format(kv="800")),
     "infinite_mass": dict(jx="", radius=0.2, mass="inf", actuators=_MOTORS.format(g=1)),
+    # NaNs are refused before the dry run: MuJoCo reads mass="nan" as "not given"
     "nan_gear": dict(jx="", radius=0.2, mass=10, actuators=_MOTORS.format(g="nan")),
     "nan_kv": dict(jx="", radius=0.2, mass=10, actuators=_VELOCITY.format(kv="nan")),
+    "nan_mass": dict(jx="", radius=0.2, mass="nan", actuators=_MOTORS.format(g=1)),
     # class 8: robots that cannot work
     "zero_gear": dict(jx="", radius=0.2, mass=10, actuators=_MOTORS.format(g=0)),
     "huge_mass": dict(jx="", radius=0.2, mass=1e7, actuators=_MOTORS.format(g=1)),
     "radius_3m": dict(jx="", radius=3.0, mass=10, actuators=_MOTORS.format(g=1)),
     "radius_0.6m": dict(jx="", radius=0.6, mass=10, actuators=_MOTORS.format(g=1)),
 }
-UNSTABLE = ("kv_huge", "negative_damping", "mild_negative_damping", "infinite_mass", "nan_gear",
-            "nan_kv")
+UNSTABLE = ("kv_huge", "negative_damping", "mild_negative_damping", "infinite_mass")
+NAN = {"nan_gear": "<motor> (unnamed) has gear NaN", "nan_kv": "<velocity> (unnamed) has kv NaN",
+       "nan_mass": "<geom> foot has mass NaN"}
 CANNOT_MOVE = ("zero_gear", "huge_mass")
 TOO_BIG = ("radius_3m", "radius_0.6m")
 
@@ -160,6 +163,14 @@ GEN = ["dataset", "generate", "--arena", "hallway", "--agents", "3", "--workers"
 
 
 # --- class 1 and 8: robots ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(NAN))
+def test_robot_with_a_nan_number_is_refused_before_it_runs(name: str, robot_dir: Path,
+                                                          tmp_path: Path) -> None:
+    line = refused([*RUN, "--robot", str(robot_dir / f"{name}.xml"), "--out", "o"], tmp_path,
+                   match=NAN[name])
+    assert f"{name}.xml" in line
+
 
 @pytest.mark.parametrize("name", UNSTABLE + CANNOT_MOVE)
 def test_robot_that_cannot_work_is_refused_by_run(name: str, robot_dir: Path,

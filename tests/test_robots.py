@@ -77,6 +77,35 @@ BROKEN = {
         robot_xml(PLANAR + GEOM).replace("</worldbody>", "</worldbod>"),
         r"is not valid MJCF",
     ),
+    # bounds checked before dm_control reads anything (each was an unbounded read or minutes)
+    "include_dev_zero": (
+        robot_xml(PLANAR + GEOM).replace("<worldbody>", '<include file="/dev/zero"/><worldbody>'),
+        r"MJCF file /dev/zero is not a regular file",
+    ),
+    "include_itself": (
+        robot_xml(PLANAR + GEOM).replace("<worldbody>",
+                                         '<include file="./include_itself.xml"/><worldbody>'),
+        r"<include file='./include_itself.xml'> includes a file that includes it",
+    ),
+    "mesh_dev_zero": (
+        robot_xml(PLANAR + GEOM).replace(
+            "<worldbody>", '<asset><mesh name="m" file="/dev/zero"/></asset><worldbody>'),
+        r"<mesh> file /dev/zero is not a regular file",
+    ),
+    "huge_height_field": (
+        robot_xml(PLANAR + GEOM).replace(
+            "<worldbody>", '<asset><hfield name="h" nrow="100000" ncol="100000" size="1 1 1 1"/>'
+                           "</asset><worldbody>"),
+        r"<hfield> h asks for 100000 x 100000 cells, more than 16,777,216",
+    ),
+    "many_unnamed_geoms": (
+        robot_xml(PLANAR + GEOM + '<geom type="sphere" size="0.01" mass="0.01"/>' * 501),
+        r"more than 500 unnamed <geom> elements",
+    ),
+    "nan_number": (
+        robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="NaN"')),
+        r"<geom> foot has mass NaN",
+    ),
 }
 
 
@@ -88,6 +117,21 @@ def test_contract_violations_are_refused_with_what_is_missing(case: str, tmp_pat
     with pytest.raises(RobotContractError, match=message) as info:
         load_robot(path)
     assert str(path) in str(info.value)
+
+
+def test_mjcf_files_past_the_size_bound_are_refused_before_parsing(tmp_path: Path,
+                                                                  monkeypatch) -> None:
+    import scn_mujoco.robots as robots
+
+    (tmp_path / "parts.xml").write_text("<mujoco>" + "<!-- padding -->" * 100 + "</mujoco>")
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + GEOM).replace("<worldbody>",
+                                                     '<include file="parts.xml"/><worldbody>'))
+    assert load_robot(path).mass == pytest.approx(10.0)  # within the bound: loads
+    size = (tmp_path / "parts.xml").stat().st_size
+    monkeypatch.setattr(robots, "MAX_MJCF_BYTES", size - 1)
+    with pytest.raises(RobotContractError, match=rf"parts\.xml has {size:,} bytes, more than"):
+        load_robot(path)
 
 
 def test_missing_file_and_unknown_name(tmp_path: Path) -> None:
