@@ -121,19 +121,28 @@ MAX_GRID_CELLS = 2**24
 _ASSET_DIRS = ("meshdir", "texturedir", "assetdir")
 
 
-def _regular_file(path: str, limit: int, what: str, where: str) -> int:
-    """Size of ``path`` [bytes]; RobotContractError unless it is a regular file within ``limit``."""
+def _read_bounded(path: str, limit: int, what: str, where: str) -> bytes | None:
+    """The bytes of ``path``, or None where it is absent or unreadable (dm_control's own error
+    names it then); RobotContractError unless it is a regular file of at most ``limit`` bytes."""
     try:
         info = os.stat(path)
     except OSError:
-        return 0  # absent or unreadable: dm_control's own error names it
+        return None
     if not stat.S_ISREG(info.st_mode):
         raise RobotContractError(f"{where}: {what} {path} is not a regular file (a folder, device"
                                  " or pipe)")
+    too_big = RobotContractError(f"{where}: {what} {path} has more than {limit:,} bytes, the most"
+                                 " a robot's file may have")
     if info.st_size > limit:
-        raise RobotContractError(f"{where}: {what} {path} has {info.st_size:,} bytes, more than"
-                                 f" the {limit // 2**20} MiB a robot's file may have")
-    return info.st_size
+        raise too_big
+    try:
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)  # /proc files say 0 bytes and hold more
+    except OSError:
+        return None
+    if len(data) > limit:
+        raise too_big
+    return data
 
 
 def _whole(text: str | None) -> int:
@@ -143,22 +152,34 @@ def _whole(text: str | None) -> int:
         return 0  # not a number: the schema refuses it
 
 
-def _prescan(path: Path) -> None:
+def _prescan(path: Path) -> str:
     """Check ``path`` and the files it names are bounded before dm_control reads them.
 
-    Raises RobotContractError naming the file and the bound; a file that is not XML passes (the
-    MJCF reader that follows says why, with the bounds on its size already checked).
+    Returns:
+        sha256 (hex) of the names and bytes of every file read (the key of :func:`load_robot`'s
+        cache: an edit of any of them is another key).
+
+    Raises:
+        RobotContractError naming the file and the bound. A file that is not XML passes (the
+        MJCF reader that follows says why, with the bounds on its size already checked).
     """
     where = f"robot file {path}"
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
     counts = {"elements": 0, "assets": 0}
     unnamed: dict[str, int] = {}
+    digest = hashlib.sha256()
+
+    def read(file: str, limit: int, what: str) -> bytes | None:
+        data = _read_bounded(file, limit, what, where)
+        digest.update(f"{file}\0{-1 if data is None else len(data)}\0".encode())
+        digest.update(data or b"")
+        return data
 
     def scan(file: str, chain: tuple[str, ...]) -> None:
-        _regular_file(file, MAX_MJCF_BYTES, "MJCF file", where)
+        text = read(file, MAX_MJCF_BYTES, "MJCF file")
         try:
-            root = etree.parse(file, parser).getroot()
-        except (OSError, etree.LxmlError, ValueError):
+            root = etree.fromstring(text, parser) if text else None
+        except (etree.LxmlError, ValueError):
             return
         if root is None:
             return
@@ -199,13 +220,15 @@ def _prescan(path: Path) -> None:
                     scan(target, (*chain, target))
                     continue
                 for base in bases:
-                    counts["assets"] += _regular_file(os.path.join(folder, base, value),
-                                                      MAX_ASSET_BYTES, f"<{tag}> file", where)
+                    data = read(os.path.join(folder, base, value), MAX_ASSET_BYTES,
+                                f"<{tag}> file")
+                    counts["assets"] += len(data or b"")
                 if counts["assets"] > MAX_ASSETS_TOTAL_BYTES:
                     raise RobotContractError(f"{where}: its asset files hold more than"
                                              f" {MAX_ASSETS_TOTAL_BYTES // 2**20} MiB")
 
     scan(str(path), (os.path.realpath(path),))
+    return digest.hexdigest()
 
 
 def _check_numbers(root: mjcf.RootElement, where: str) -> None:
@@ -236,7 +259,25 @@ def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
     ``dry_run=False`` skips :func:`_dry_run` (tests of the simulation's own fault detection).
     """
     path = robot_path(name_or_path)
-    _prescan(path)
+    key = (str(name_or_path), str(path), dry_run, _prescan(path))
+    if key in _LOADED:
+        return _LOADED[key]
+    spec = _load_checked(name_or_path, path, dry_run)
+    if len(_LOADED) >= _LOADED_MAX:
+        del _LOADED[next(iter(_LOADED))]
+    _LOADED[key] = spec
+    return spec
+
+
+#: Robots loaded by this process, by (name, path, dry_run, sha256 of every file read): a study
+#: checks its robots once per cell and scenario, and each full load with its dry run takes
+#: ~40 ms. RobotSpec is frozen, so one spec can be shared.
+_LOADED: dict[tuple[str, str, bool, str], RobotSpec] = {}
+_LOADED_MAX = 64
+
+
+def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotSpec:
+    """:func:`load_robot` past its bounds check and cache."""
     try:
         root = mjcf.from_path(str(path))
     except Exception as exc:  # lxml / mjcf schema errors of many types

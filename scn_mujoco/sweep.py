@@ -45,6 +45,7 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import re
 import time
 import tomllib
@@ -60,6 +61,9 @@ SWEEP_FORMAT_VERSION = 1
 INDEX_NAME = "sweep.json"
 #: The largest suite file read (a suite is a few lines; this bounds reading a wrong path).
 MAX_SUITE_BYTES = 1 << 20
+#: The most cells a suite may declare (each cell is a whole study; a grid past this is a typo
+#: or a job for several suites).
+MAX_CELLS = 1_000
 #: Folder under the sweep's --out that holds one study folder per cell.
 CELLS_DIR = "cells"
 TABLES = ("sweep", "study", "grid", "datasets")
@@ -324,8 +328,12 @@ def _build_suite(path: Path, raw: dict[str, Any]) -> Suite:
     if both:
         raise ConfigError(f"grid.{both[0]}: also set in [study]; set it in one place")
 
+    count = math.prod(len(v) for v in grid.values())
+    if count > MAX_CELLS:
+        raise ConfigError(f"grid: {' x '.join(str(len(v)) for v in grid.values())} = {count:,}"
+                          f" cells, more than {MAX_CELLS:,}; split the suite")
     cells = _cells(study, grid, options) if (study or grid) else ()
-    _check_cells(cells)
+    _check_cells(cells, parser)
     canon = json.dumps({"study": study, "grid": {k: list(v) for k, v in grid.items()},
                         "datasets": [dataclasses.asdict(e) for e in entries]}, sort_keys=True)
     return Suite(path=path, name=meta.get("name", path.stem),
@@ -349,21 +357,24 @@ def _cells(study: Mapping[str, Any], grid: Mapping[str, tuple[Any, ...]],
     return tuple(cells)
 
 
-def _check_cells(cells: Sequence[Cell]) -> None:
+def _check_cells(cells: Sequence[Cell], parser: argparse.ArgumentParser) -> None:
     """Validate every cell's study configuration with evaluate's own check (when it has one)."""
     from scn_mujoco.study.options import config_from_args
 
     for cell in cells:
         try:
-            config_from_args(cell_args(cell, Path("x")))
+            config_from_args(cell_args(cell, Path("x"), parser=parser))
         except ConfigError as exc:
             keys = ", ".join(f"{k}={_slug(v)}" for k, v in cell.values.items())
             raise ConfigError(f"cell {cell.name} ({keys}): {exc}") from None
 
 
-def cell_args(cell: Cell, out: Path, extra: Sequence[str] = ()) -> argparse.Namespace:
-    """The parsed ``evaluate`` arguments of a cell writing into ``out``."""
-    return _evaluate_parser().parse_args([*cell.argv, "--out", str(out), *extra])
+def cell_args(cell: Cell, out: Path, extra: Sequence[str] = (), *,
+              parser: argparse.ArgumentParser | None = None) -> argparse.Namespace:
+    """The parsed ``evaluate`` arguments of a cell writing into ``out`` (``parser``: evaluate's,
+    built once by a caller that parses many cells; building it takes ~70 ms)."""
+    parser = parser if parser is not None else _evaluate_parser()
+    return parser.parse_args([*cell.argv, "--out", str(out), *extra])
 
 
 def estimate(suite: Suite, workers: int) -> dict[str, Any]:
@@ -374,8 +385,9 @@ def estimate(suite: Suite, workers: int) -> dict[str, Any]:
         the wall time on ``workers`` cores under the module's cost model.
     """
     episodes = agent_episodes = scenarios_reported = 0
+    parser = _evaluate_parser()
     for cell in suite.cells:
-        args = cell_args(cell, Path("x"))
+        args = cell_args(cell, Path("x"), parser=parser)
         from scn_mujoco.study.config import parse_agents
 
         agents = parse_agents(str(getattr(args, "agents", "3,4")))

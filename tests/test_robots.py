@@ -130,7 +130,19 @@ def test_mjcf_files_past_the_size_bound_are_refused_before_parsing(tmp_path: Pat
     assert load_robot(path).mass == pytest.approx(10.0)  # within the bound: loads
     size = (tmp_path / "parts.xml").stat().st_size
     monkeypatch.setattr(robots, "MAX_MJCF_BYTES", size - 1)
-    with pytest.raises(RobotContractError, match=rf"parts\.xml has {size:,} bytes, more than"):
+    with pytest.raises(RobotContractError, match=rf"parts\.xml has more than {size - 1:,} bytes"):
+        load_robot(path)
+
+
+def test_a_robot_is_loaded_once_per_content(tmp_path: Path) -> None:
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + GEOM))
+    first = load_robot(path)
+    assert load_robot(path) is first  # the cache
+    path.write_text(robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="12"')))
+    assert load_robot(path).mass == pytest.approx(12.0)  # an edit is another key
+    path.write_text(robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="NaN"')))
+    with pytest.raises(RobotContractError, match="mass NaN"):
         load_robot(path)
 
 

@@ -205,6 +205,9 @@ MALFORMED = [
      "robot = \"no_such_robot.xml\"\n", "datasets[0].robot: "),
     ("[study]\nagents = 2\n", "--agents values must be at least 3"),
     ("", "grid: the suite declares no cells and no datasets"),
+    # counted before any cell is built (10,000 cells took 749 s to refuse or print)
+    (f"[grid]\nseed = {list(range(101))}\nscenarios = {list(range(1, 11))}\n",
+     "grid: 101 x 10 = 1,010 cells, more than 1,000; split the suite"),
 ]
 
 
