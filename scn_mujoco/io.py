@@ -38,17 +38,21 @@ def read_json(path: str | Path) -> Any:
 
     Raises OSError when the file cannot be read and ValueError, with a one-line reason, when
     it is not JSON this project could have written: not UTF-8, truncated, over
-    :data:`MAX_JSON_BYTES`, nested past Python's recursion limit, or holding an integer of
-    more than 4,300 digits.
+    :data:`MAX_JSON_BYTES`, nested past Python's recursion limit, holding NaN or Infinity, or
+    holding an integer of more than 4,300 digits.
     """
     path = Path(path)
     if path.stat().st_size > MAX_JSON_BYTES:
         raise ValueError(f"larger than {MAX_JSON_BYTES // 2**20} MiB")
     text = path.read_text(encoding="utf-8")
     try:
-        return json.loads(text)
+        return json.loads(text, parse_constant=_refuse_constant)
     except RecursionError:
         raise ValueError("nested too deeply") from None
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"holds {name}, which is not JSON (this project writes no NaN or Infinity)")
 
 
 def current_umask() -> int:
@@ -150,9 +154,15 @@ def write_text_atomic(path: str | Path, text: str, *, what: str = "file") -> Pat
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), what=what)
 
 
-def write_json_atomic(path: str | Path, obj: Any, *, what: str = "file") -> Path:
-    """Write ``obj`` as indented JSON (with a final newline) atomically."""
-    return write_text_atomic(path, json.dumps(obj, indent=2) + "\n", what=what)
+def write_json_atomic(path: str | Path, obj: Any, *, what: str = "file",
+                      allow_nan: bool = True) -> Path:
+    """Write ``obj`` as indented JSON (with a final newline) atomically.
+
+    ``allow_nan=False`` for files :func:`read_json` reads back (it refuses NaN and Infinity,
+    which are not JSON): a NaN in ``obj`` is then a ValueError before anything is written.
+    """
+    text = json.dumps(obj, indent=2, allow_nan=allow_nan) + "\n"
+    return write_text_atomic(path, text, what=what)
 
 
 def save_npz_atomic(path: str | Path, arrays: Mapping[str, Any], *,

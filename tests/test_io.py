@@ -1,4 +1,5 @@
-"""The atomic-write helper: complete files or none, umask permissions, verify, no temp left."""
+"""The atomic-write helper: complete files or none, umask permissions, verify, no temp left;
+read_json's refusals."""
 
 from __future__ import annotations
 
@@ -11,7 +12,13 @@ import numpy as np
 import pytest
 
 from scn_mujoco.errors import OutputError, ScnError
-from scn_mujoco.io import atomic_write, save_npz_atomic, write_json_atomic, write_text_atomic
+from scn_mujoco.io import (
+    atomic_write,
+    read_json,
+    save_npz_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 
 def _mode(path: Path) -> int:
@@ -68,3 +75,25 @@ def test_unwritable_folder_is_one_output_error(tmp_path: Path) -> None:
     blocker.write_text("x")
     with pytest.raises(OutputError, match="cannot write metrics"):
         write_json_atomic(blocker / "metrics.json", {}, what="metrics")
+
+
+@pytest.mark.parametrize(("text", "reason"), [
+    ('{"a": NaN}', "holds NaN"),
+    ('{"a": [1, -Infinity]}', "holds -Infinity"),
+    ('{"a": ' * 100_000 + "1" + "}" * 100_000, "nested too deeply"),
+])
+def test_read_json_refuses_what_this_project_never_writes(text: str, reason: str,
+                                                          tmp_path: Path) -> None:
+    path = tmp_path / "x.json"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=reason):
+        read_json(path)
+
+
+def test_json_written_without_nan_reads_back(tmp_path: Path) -> None:
+    data = {"a": [1.5, 2], "b": {"c": None}}
+    write_json_atomic(tmp_path / "x.json", data, allow_nan=False)
+    assert read_json(tmp_path / "x.json") == data
+    with pytest.raises(ValueError):
+        write_json_atomic(tmp_path / "y.json", {"a": float("nan")}, allow_nan=False)
+    assert not list(tmp_path.glob("*y.json*"))  # refused before anything was written

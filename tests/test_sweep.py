@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -149,6 +150,20 @@ def test_rerun_of_a_finished_sweep_does_nothing(swept: Path, tmp_path: Path, che
                               "--quiet"], capsys)
     assert code == 0 and "cell " not in err  # no cell ran again
     assert json.loads((swept / "sweep.json").read_text())["cells"] == json.loads(before)["cells"]
+
+
+def test_an_index_holding_nan_is_refused_and_kept(swept: Path, tmp_path: Path,
+                                                  checkpoints: Path,
+                                                  capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "copy"
+    shutil.copytree(swept, out)
+    index = out / "sweep.json"
+    index.write_text(index.read_text().replace('"wall_time_s": ', '"wall_time_s": NaN, "x": ', 1))
+    before = index.read_bytes()
+    code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "sweep.json is unreadable" in err
+    assert index.read_bytes() == before  # a NaN index was rewritten (and failed: exit 1)
 
 
 def test_another_suite_into_the_same_out_is_refused(swept: Path, tmp_path: Path,

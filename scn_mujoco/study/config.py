@@ -13,9 +13,6 @@ models are only used for the report, which is recomputed on every run, so they a
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +20,7 @@ from scn_mujoco.arenas import ARENAS
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, TIME_LIMIT
 from scn_mujoco.errors import ConfigError
 from scn_mujoco.io import read_json
+from scn_mujoco.io import write_json_atomic as _write_json
 from scn_mujoco.trajectory import ARRIVAL_RULES
 
 from .experiments import CROWD_LABELS, PlannerSpec
@@ -287,19 +285,9 @@ def config_record(cfg: StudyConfig, checkpoints: dict[str, Any]) -> dict[str, An
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON (no NaN) to a temporary file beside ``path`` and rename it into place."""
-    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
-    from scn_mujoco.io import current_umask
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs follow the umask
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write a study file (``config.json``, ``report.json``) atomically, refusing NaN (they are
+    read back with :func:`scn_mujoco.io.read_json`)."""
+    _write_json(path, data, what=path.name, allow_nan=False)
 
 
 def prepare_out_dir(out: Path, record: dict[str, Any]) -> bool:
