@@ -860,6 +860,9 @@ FORGED = {
     "hyperparameters a list": (_set("hyperparameters", [80]), "hyperparameters"),
     "windows missing": (_set("windows", KeyError), "windows"),
     "K 0": (_set("windows.K", 0), "windows.K"),
+    # the planner enumerated every braid word of length 100: out of memory
+    "K 100": (_set("windows.K", 100), "windows.K should be 3 (this program's windows), holds 100"),
+    "T_f 7": (_set("windows.T_f", 7), "windows.T_f should be 3"),
     "datasets text": (_set("datasets", "x"), "datasets"),
     "metrics text": (_set("metrics", "x"), "metrics"),
     "training a list": (_set("training", []), "training"),

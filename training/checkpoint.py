@@ -34,7 +34,8 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from scn_mujoco.constants import T_H
+from scn_mujoco.constants import T_F, T_H, T_P
+from scn_mujoco.constants import K as K_BRAID
 from scn_mujoco.errors import CheckpointError
 from scn_mujoco.io import read_json
 from scn_mujoco.topology.tokens import token_names
@@ -268,10 +269,8 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     return side
 
 
-#: The largest sizes a checkpoint may describe (``train --hidden`` is bounded at 4,096; the
-#: windows are counted in control steps of a 60 s episode).
+#: The largest layer size a checkpoint may describe (``train --hidden`` is bounded at 4,096).
 _MAX_SIZE = 4096
-_MAX_STEPS = 301
 
 
 def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
@@ -305,9 +304,14 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
     if isinstance(dropout, bool) or not isinstance(dropout, (int, float)) \
             or not 0 <= dropout < 1:
         raise bad("hyperparameters.dropout", "a probability in [0, 1)")
-    integer("windows.T_p", 1, _MAX_STEPS)
-    integer("windows.T_f", 1 if meta["with_action"] else 0, _MAX_STEPS)
-    integer("windows.K", 1, _MAX_STEPS)
+    # the windows are the project's: the planner enumerates every braid word of length K
+    # (K = 100 exhausted memory) and the features are built for T_p + T_f steps
+    for key, want in (("T_p", (T_P,)), ("T_f", (T_F,) if meta["with_action"] else (0, T_F)),
+                      ("T_h", (T_H,)), ("K", (K_BRAID,))):
+        v = _get(meta, f"windows.{key}")
+        if isinstance(v, bool) or v not in want:
+            raise bad(f"windows.{key}", " or ".join(map(str, want)) + " (this program's "
+                      "windows)")
     if not all(isinstance(d, dict) for d in meta.get("datasets", [])):
         raise bad("datasets", "an array of objects")
     groups = meta.get("optimizer_param_groups", [])
