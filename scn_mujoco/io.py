@@ -39,16 +39,27 @@ def read_json(path: str | Path) -> Any:
     Raises OSError when the file cannot be read and ValueError, with a one-line reason, when
     it is not JSON this project could have written: not UTF-8, truncated, over
     :data:`MAX_JSON_BYTES`, nested past Python's recursion limit, holding NaN or Infinity, or
-    holding an integer of more than 4,300 digits.
+    holding an integer of more than :data:`MAX_JSON_INT_DIGITS` digits.
     """
     path = Path(path)
     if path.stat().st_size > MAX_JSON_BYTES:
         raise ValueError(f"larger than {MAX_JSON_BYTES // 2**20} MiB")
     text = path.read_text(encoding="utf-8")
     try:
-        return json.loads(text, parse_constant=_refuse_constant)
+        return json.loads(text, parse_constant=_refuse_constant, parse_int=_parse_int)
     except RecursionError:
         raise ValueError("nested too deeply") from None
+
+
+#: The longest integer read back (the project writes seeds of at most 39 digits, 128 bits).
+MAX_JSON_INT_DIGITS = 100
+
+
+def _parse_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_JSON_INT_DIGITS:
+        raise ValueError(f"holds an integer of {len(text.lstrip('-')):,} digits (at most"
+                         f" {MAX_JSON_INT_DIGITS})")
+    return int(text)
 
 
 def _refuse_constant(name: str) -> Any:

@@ -681,6 +681,26 @@ def test_train_on_all_labelled_status(small_dataset: Path, tmp_path: Path) -> No
             assert p.stat().st_mode & 0o777 == 0o666 & ~mask, p
 
 
+@pytest.mark.parametrize("value", [np.inf, 1e300, np.nan])
+def test_a_position_no_generator_writes_is_refused_naming_the_sample(
+        value: float, small_dataset: Path, tmp_path: Path) -> None:
+    """inf and 1e300 inside an experiment were numpy overflow warnings, then 'inputs hold
+    non-finite values' naming no file from train and a report from model evaluate."""
+    import h5py
+
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(small_dataset.read_bytes())
+    with h5py.File(bad, "r+") as f:
+        f["positions"][1, :, :, 0] = value  # step 1 of experiment 0, every agent
+    for args in (["train", "--agents", "3", "--dataset", "bad.h5", "--out", "m.safetensors",
+                  "--epochs", "1", "--threads", "1"],
+                 ["model", "evaluate", "--agents", "3", "--dataset", "bad.h5", "--split", "all",
+                  "--no-progress"]):
+        line = refused(args, tmp_path, isolated=False,
+                       match="experiment 0, agent 0, step 1 is at")
+        assert "bad.h5" in line and "not a dataset this program wrote" in line
+
+
 def test_two_simultaneous_resumes_of_one_dataset(tmp_path: Path) -> None:
     args = [*GEN, "--experiments", "6", "--chunk-size", "2", "--out", "d.h5", "--resume"]
     procs: list[subprocess.CompletedProcess] = []
@@ -863,6 +883,8 @@ FORGED = {
     # the planner enumerated every braid word of length 100: out of memory
     "K 100": (_set("windows.K", 100), "windows.K should be 3 (this program's windows), holds 100"),
     "T_f 7": (_set("windows.T_f", 7), "windows.T_f should be 3"),
+    "format_version text": (_set("format_version", "1"), "has format version '1', this"),
+    "format_version true": (_set("format_version", True), "has format version True, this"),
     "datasets text": (_set("datasets", "x"), "datasets"),
     "metrics text": (_set("metrics", "x"), "metrics"),
     "training a list": (_set("training", []), "training"),

@@ -81,6 +81,7 @@ def test_unwritable_folder_is_one_output_error(tmp_path: Path) -> None:
     ('{"a": NaN}', "holds NaN"),
     ('{"a": [1, -Infinity]}', "holds -Infinity"),
     ('{"a": ' * 100_000 + "1" + "}" * 100_000, "nested too deeply"),
+    ('{"seed": ' + "9" * 5000 + "}", "holds an integer of 5,000 digits"),
 ])
 def test_read_json_refuses_what_this_project_never_writes(text: str, reason: str,
                                                           tmp_path: Path) -> None:

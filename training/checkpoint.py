@@ -244,9 +244,9 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(side, dict) or side.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{sidecar} is not a {CHECKPOINT_FORMAT} checkpoint")
     version = side.get("format_version")
-    if version != CHECKPOINT_FORMAT_VERSION:
+    if type(version) is not int or version != CHECKPOINT_FORMAT_VERSION:  # not "1", not true
         raise CheckpointError(
-            f"checkpoint {weights} has format version {version}, this program reads "
+            f"checkpoint {weights} has format version {brief(version)}, this program reads "
             f"version {CHECKPOINT_FORMAT_VERSION}"
         )
     if sha256_file(weights) != side.get("weights_sha256"):

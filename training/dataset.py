@@ -44,7 +44,7 @@ import h5py
 import numpy as np
 from numpy.typing import ArrayLike
 
-from scn_mujoco.arenas import Arena, make_arena
+from scn_mujoco.arenas import MAX_ARENA_SIZE, Arena, make_arena
 from scn_mujoco.constants import DT, T_F, T_H, T_P, TIME_LIMIT
 from scn_mujoco.constants import K as K_BRAID
 from scn_mujoco.errors import DatasetError, ScnError
@@ -294,7 +294,7 @@ class Dataset:
         pos = None
         extra = want & ~stored
         if positions or extra.any():
-            pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
+            pos = self._positions(e0, e1, sel)
         if extra.any():
             n = self.n_agents
             e_x, t_x = np.nonzero(extra)
@@ -311,6 +311,23 @@ class Dataset:
             e_loc, agent, time, tokens = e_loc[order], agent[order], time[order], tokens[order]
         out: tuple[np.ndarray, ...] = (e_loc, agent, time, tokens, n_dropped)  # type: ignore[assignment]
         return (*out, pos) if positions else out
+
+    def _positions(self, e0: int, e1: int, sel: np.ndarray) -> np.ndarray:
+        """Positions (E_b, T, n, 2) [m] of experiments ``sel`` (inside the block [e0, e1));
+        DatasetError naming the file and the sample where one inside an experiment's length is
+        non-finite or beyond :data:`~scn_mujoco.arenas.MAX_ARENA_SIZE` (the generator writes
+        neither; a feature built from one overflows float32)."""
+        pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
+        inside = np.arange(pos.shape[1])[None, :] < self.lengths[sel][:, None]
+        with np.errstate(invalid="ignore"):
+            bad = inside[:, :, None] & ~(np.abs(pos) <= MAX_ARENA_SIZE).all(axis=-1)
+        if bad.any():
+            e, t, i = (int(v[0]) for v in np.nonzero(bad))
+            raise DatasetError(
+                f"{self.path}: experiment {int(sel[e])}, agent {i}, step {t} is at "
+                f"{brief(pos[e, t, i].tolist())} inside the experiment's length (non-finite or"
+                f" beyond {MAX_ARENA_SIZE:g} m): not a dataset this program wrote")
+        return pos
 
     def examples(
         self,
@@ -346,7 +363,7 @@ class Dataset:
             offset += m
             if e_loc.size == 0:
                 continue
-            pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
+            pos = self._positions(e0, e1, sel)
             inputs = build_examples(pos, self.starts[sel], self.goals[sel], e_loc, agent, time,
                                     T_p=self.T_p, T_f=self.T_f, with_action=with_action)
             parts.append((inputs, tokens, sel[e_loc], agent, time))

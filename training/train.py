@@ -145,38 +145,40 @@ def schedule_step(
 
 
 def _check_data(d: TrainData, n: int, config: ModelConfig) -> None:
-    """Raise DatasetError unless d fits a model for n agents."""
+    """Raise DatasetError unless d fits a model for n agents (naming its file where known)."""
+    path = d.identity.get("path") if isinstance(d.identity, Mapping) else None
+    name = f"{d.name} in {path}" if path else d.name
     if len(d.tokens) == 0:
-        raise DatasetError(f"dataset {d.name}: no training examples")
+        raise DatasetError(f"dataset {name}: no training examples")
     pairs = [("training", d.inputs, d.tokens)]
     for part in ("test", "val"):
         x, t = getattr(d, f"{part}_inputs"), getattr(d, f"{part}_tokens")
         if (x is None) != (t is None):
-            raise DatasetError(f"dataset {d.name}: {part} inputs and tokens must come together")
+            raise DatasetError(f"dataset {name}: {part} inputs and tokens must come together")
         if x is not None:
             pairs.append((part, x, t))
     for part, x, t in pairs:
         x, t = np.asarray(x), np.asarray(t)
         if x.size and not np.isfinite(x).all():
-            raise DatasetError(f"dataset {d.name} ({part}): inputs hold non-finite values")
+            raise DatasetError(f"dataset {name} ({part}): inputs hold non-finite values")
         want = (config.n_steps, config.n_features)
         if x.ndim != 3 or x.shape[1:] != want:
             raise DatasetError(
-                f"dataset {d.name} ({part}): inputs have shape {x.shape}, a "
+                f"dataset {name} ({part}): inputs have shape {x.shape}, a "
                 f"{'context+action' if config.with_action else 'context-only'} model for n={n} "
                 f"needs (N, {want[0]}, {want[1]})"
             )
         if t.ndim != 2 or t.shape != (len(x), config.K):
             raise DatasetError(
-                f"dataset {d.name} ({part}): tokens have shape {t.shape}, expected "
+                f"dataset {name} ({part}): tokens have shape {t.shape}, expected "
                 f"({len(x)}, {config.K})"
             )
         if t.size and (t.min() < -(n - 1) or t.max() > n - 1):
-            raise DatasetError(f"dataset {d.name} ({part}): token out of range for n={n}")
+            raise DatasetError(f"dataset {name} ({part}): token out of range for n={n}")
         try:
             check_padding(t)
         except ConfigError as exc:
-            raise DatasetError(f"dataset {d.name} ({part}): {exc}") from exc
+            raise DatasetError(f"dataset {name} ({part}): {exc}") from exc
 
 
 def _batches(sizes: Sequence[int], batch_size: int, rng: np.random.Generator) -> list[list[Any]]:
