@@ -14,6 +14,7 @@ suffix, which writers such as ``numpy.savez`` or ffmpeg look at).
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable, Mapping
@@ -46,7 +47,8 @@ def read_json(path: str | Path) -> Any:
         raise ValueError(f"larger than {MAX_JSON_BYTES // 2**20} MiB")
     text = path.read_text(encoding="utf-8")
     try:
-        return json.loads(text, parse_constant=_refuse_constant, parse_int=_parse_int)
+        return json.loads(text, parse_constant=_refuse_constant, parse_int=_parse_int,
+                          parse_float=_parse_float)
     except RecursionError:
         raise ValueError("nested too deeply") from None
 
@@ -60,6 +62,13 @@ def _parse_int(text: str) -> int:
         raise ValueError(f"holds an integer of {len(text.lstrip('-')):,} digits (at most"
                          f" {MAX_JSON_INT_DIGITS})")
     return int(text)
+
+
+def _parse_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):  # 1e400: Infinity without the word
+        raise ValueError(f"holds {text[:40]}, which is beyond a float (Infinity)")
+    return value
 
 
 def _refuse_constant(name: str) -> Any:

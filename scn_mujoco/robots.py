@@ -28,6 +28,7 @@ thousands of unnamed geoms take minutes) and the grids it asks MuJoCo to allocat
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import os
 import stat
@@ -152,6 +153,59 @@ def _whole(text: str | None) -> int:
         return 0  # not a number: the schema refuses it
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Where dm_control looks for a ``file`` attribute of each tag: its ``<compiler>`` folder
+#: (meshes, height fields and skins: meshdir; textures: texturedir), else assetdir.
+_ASSET_DIR_OF = {"mesh": "meshdir", "hfield": "meshdir", "skin": "meshdir",
+                 "texture": "texturedir"}
+
+
+def _asset_path(folder: str, tag: str, value: str, dirs: dict[str, str | None]) -> str:
+    """The path dm_control reads for ``<tag file=value>`` in a file in ``folder``."""
+    own = _ASSET_DIR_OF.get(tag)
+    base = (dirs.get(own) or dirs.get("assetdir")) if own else None
+    rel = os.path.normpath(os.path.join(base, value)) if base else value
+    return os.path.join(folder, rel) if folder else rel
+
+
+@functools.cache
+def _nameable_tags() -> frozenset[str]:
+    """Tags that take a name in dm_control's schema (only those get searched-for names)."""
+    from dm_control.mjcf import schema
+
+    tags, seen, stack = set(), set(), [schema.MUJOCO]
+    while stack:
+        spec = stack.pop()
+        if id(spec) in seen:
+            continue
+        seen.add(id(spec))
+        if spec.identifier is not None:
+            tags.add(spec.name)
+        stack.extend(spec.children.values())
+    return frozenset(tags)
+
+
+def _check_cells(element: etree._Element, tag: str, where: str) -> None:
+    """RobotContractError if a height field or texture asks MuJoCo for more than
+    :data:`MAX_GRID_CELLS` cells (cube and skybox textures: six faces of width x width)."""
+    if tag == "hfield":
+        keys = ("nrow", "ncol")
+        cells = _whole(element.get("nrow")) * _whole(element.get("ncol"))
+    elif tag == "texture":
+        keys = ("width", "height")
+        width = _whole(element.get("width"))
+        cells = width * _whole(element.get("height"))
+        if element.get("type") in ("cube", "skybox"):
+            cells = max(cells, 6 * width * width)
+    else:
+        return
+    if cells > MAX_GRID_CELLS:
+        raise RobotContractError(
+            f"{where}: <{tag}> {element.get('name') or '(unnamed)'} ({keys[0]}"
+            f" {element.get(keys[0])}, {keys[1]} {element.get(keys[1])}) asks for {cells:,}"
+            f" cells, more than {MAX_GRID_CELLS:,}")
+
+
 def _prescan(path: Path) -> str:
     """Check ``path`` and the files it names are bounded before dm_control reads them.
 
@@ -168,6 +222,8 @@ def _prescan(path: Path) -> str:
     counts = {"elements": 0, "assets": 0}
     unnamed: dict[str, int] = {}
     digest = hashlib.sha256()
+    nameable = _nameable_tags()
+    read_assets: set[str] = set()
 
     def read(file: str, limit: int, what: str) -> bytes | None:
         data = _read_bounded(file, limit, what, where)
@@ -183,49 +239,57 @@ def _prescan(path: Path) -> str:
             return
         if root is None:
             return
-        folder = os.path.dirname(file)
+        if root.getroottree().docinfo.doctype:
+            # dm_control's reader expands internal entities: a few hundred bytes of nested
+            # entities are 20,000 elements past every count below (MuJoCo's own takes none)
+            raise RobotContractError(f"{where}: {file} declares a DTD (<!DOCTYPE ...>); MJCF"
+                                     " files take no DTD or entities")
+        folder = os.path.dirname(file)  # as written: dm_control resolves from it, not the link
         compiler = root.find("compiler")
-        bases = [""] + [compiler.get(d) for d in _ASSET_DIRS
-                        if compiler is not None and compiler.get(d)]
+        dirs = {d: compiler.get(d) if compiler is not None else None for d in _ASSET_DIRS}
         for element in root.iter(tag=etree.Element):
             counts["elements"] += 1
             if counts["elements"] > MAX_ELEMENTS:
                 raise RobotContractError(f"{where}: more than {MAX_ELEMENTS:,} MJCF elements"
                                          " (includes counted in): too big for a robot")
             tag = str(element.tag)
-            if element.get("name") is None:
+            if element.get("name") is None and tag in nameable \
+                    and not any(a.tag == "default" for a in element.iterancestors()):
                 unnamed[tag] = unnamed.get(tag, 0) + 1
                 if unnamed[tag] > MAX_UNNAMED_PER_TAG:
                     raise RobotContractError(
                         f"{where}: more than {MAX_UNNAMED_PER_TAG} unnamed <{tag}> elements"
                         " (writing the model names each by a search of its siblings, which is"
                         " quadratic); name them or merge them")
-            cells = {"hfield": ("nrow", "ncol"), "texture": ("width", "height")}.get(tag)
-            if cells and _whole(element.get(cells[0])) * _whole(element.get(cells[1])) \
-                    > MAX_GRID_CELLS:
-                raise RobotContractError(
-                    f"{where}: <{tag}> {element.get('name') or '(unnamed)'} asks for"
-                    f" {element.get(cells[0])} x {element.get(cells[1])} cells, more than"
-                    f" {MAX_GRID_CELLS:,}")
+            _check_cells(element, tag, where)
             for key, value in element.attrib.items():
                 if not str(key).startswith("file") or not value:
                     continue
                 if tag == "include":
-                    target = os.path.realpath(os.path.join(folder, value))
-                    if target in chain or len(chain) >= MAX_INCLUDE_DEPTH:
+                    target = os.path.join(folder, value)
+                    real = os.path.realpath(target)  # for the cycle only
+                    if real in chain or len(chain) > MAX_INCLUDE_DEPTH:
                         raise RobotContractError(
                             f"{where}: <include file={value!r}> "
-                            + ("includes a file that includes it" if target in chain else
+                            + ("includes a file that includes it" if real in chain else
                                f"goes more than {MAX_INCLUDE_DEPTH} includes deep"))
-                    scan(target, (*chain, target))
+                    scan(target, (*chain, real))
                     continue
-                for base in bases:
-                    data = read(os.path.join(folder, base, value), MAX_ASSET_BYTES,
-                                f"<{tag}> file")
-                    counts["assets"] += len(data or b"")
+                asset = _asset_path(folder, tag, value, dirs)
+                if asset in read_assets:
+                    continue
+                read_assets.add(asset)
+                data = read(asset, MAX_ASSET_BYTES, f"<{tag}> file")
+                counts["assets"] += len(data or b"")
                 if counts["assets"] > MAX_ASSETS_TOTAL_BYTES:
                     raise RobotContractError(f"{where}: its asset files hold more than"
                                              f" {MAX_ASSETS_TOTAL_BYTES // 2**20} MiB")
+                if data and data.startswith(_PNG_SIGNATURE) and len(data) >= 24:
+                    width, height = (int.from_bytes(data[i:i + 4], "big") for i in (16, 20))
+                    if width * height > MAX_GRID_CELLS:
+                        raise RobotContractError(
+                            f"{where}: <{tag}> file {asset} is a {width} x {height} image, more"
+                            f" than {MAX_GRID_CELLS:,} cells")
 
     scan(str(path), (os.path.realpath(path),))
     return digest.hexdigest()

@@ -80,6 +80,7 @@ def test_unwritable_folder_is_one_output_error(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("text", "reason"), [
     ('{"a": NaN}', "holds NaN"),
     ('{"a": [1, -Infinity]}', "holds -Infinity"),
+    ('{"a": 1e400}', "holds 1e400, which is beyond a float"),
     ('{"a": ' * 100_000 + "1" + "}" * 100_000, "nested too deeply"),
     ('{"seed": ' + "9" * 5000 + "}", "holds an integer of 5,000 digits"),
 ])

@@ -96,7 +96,19 @@ BROKEN = {
         robot_xml(PLANAR + GEOM).replace(
             "<worldbody>", '<asset><hfield name="h" nrow="100000" ncol="100000" size="1 1 1 1"/>'
                            "</asset><worldbody>"),
-        r"<hfield> h asks for 100000 x 100000 cells, more than 16,777,216",
+        r"<hfield> h \(nrow 100000, ncol 100000\) asks for 10,000,000,000 cells, more than"
+        r" 16,777,216",
+    ),
+    "huge_cube_texture": (  # MuJoCo makes six faces of width x width; height is not given
+        robot_xml(PLANAR + GEOM).replace(
+            "<worldbody>", '<asset><texture name="t" type="cube" builtin="flat" width="20000"/>'
+                           "</asset><worldbody>"),
+        r"<texture> t \(width 20000, height None\) asks for 2,400,000,000 cells",
+    ),
+    "entities": (  # dm_control expands them: 20 bytes of entity, thousands of elements
+        '<?xml version="1.0"?>\n<!DOCTYPE mujoco [<!ENTITY g "<geom size=\'0.01\'/>">]>\n'
+        + robot_xml(PLANAR + GEOM + "&g;" * 3),
+        r"declares a DTD \(<!DOCTYPE ...>\); MJCF files take no DTD or entities",
     ),
     "many_unnamed_geoms": (
         robot_xml(PLANAR + GEOM + '<geom type="sphere" size="0.01" mass="0.01"/>' * 501),
@@ -144,6 +156,67 @@ def test_a_robot_is_loaded_once_per_content(tmp_path: Path) -> None:
     path.write_text(robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="NaN"')))
     with pytest.raises(RobotContractError, match="mass NaN"):
         load_robot(path)
+
+
+def _png(width: int, height: int) -> bytes:
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(
+            ">I", zlib.crc32(kind + data))
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IEND", b"")
+
+
+def test_assets_are_found_where_dm_control_reads_them(tmp_path: Path) -> None:
+    """Through an include's link (not its target's folder), meshdir before assetdir, each
+    asset once; a PNG's header is its size."""
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "parts.xml").write_text(
+        '<mujoco><asset><texture name="t" type="2d" file="t.png"/></asset></mujoco>')
+    (tmp_path / "parts.xml").symlink_to(tmp_path / "sub" / "parts.xml")
+    (tmp_path / "t.png").symlink_to("/dev/zero")  # read by dm_control: beside the link
+    (tmp_path / "sub" / "t.png").write_bytes(_png(4, 4))
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + GEOM).replace("<worldbody>",
+                                                     '<include file="parts.xml"/><worldbody>'))
+    with pytest.raises(RobotContractError, match=r"<texture> file .*/t\.png is not a regular"):
+        load_robot(path)
+    (tmp_path / "t.png").unlink()
+    (tmp_path / "t.png").write_bytes(_png(5000, 5000))
+    with pytest.raises(RobotContractError, match=r"is a 5000 x 5000 image, more than 16,777,216"):
+        load_robot(path)
+    (tmp_path / "t.png").unlink()
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "t.png").symlink_to("/dev/zero")  # texturedir unset: assetdir m/ is read
+    path.write_text(robot_xml(PLANAR + GEOM).replace(
+        "<worldbody>", '<compiler assetdir="m" meshdir="m"/><asset><texture name="t" type="2d"'
+                       ' file="t.png"/></asset><worldbody>'))
+    with pytest.raises(RobotContractError, match=r"m/t\.png is not a regular file"):
+        load_robot(path)
+
+
+def test_includes_go_eight_deep(tmp_path: Path) -> None:
+    for depth in range(1, 10):
+        inner = '<include file="p%d.xml"/>' % (depth + 1) if depth < 9 else ""
+        (tmp_path / f"p{depth}.xml").write_text(f"<mujoco>{inner}</mujoco>")
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + GEOM).replace("<worldbody>",
+                                                     '<include file="p2.xml"/><worldbody>'))
+    assert load_robot(path).mass == pytest.approx(10.0)  # p2..p9: 8 includes
+    path.write_text(robot_xml(PLANAR + GEOM).replace("<worldbody>",
+                                                     '<include file="p1.xml"/><worldbody>'))
+    with pytest.raises(RobotContractError, match="goes more than 8 includes deep"):
+        load_robot(path)
+
+
+def test_unnamed_elements_that_take_no_name_are_not_counted(tmp_path: Path) -> None:
+    bodies = "".join(f'<body name="b{i}"><inertial pos="0 0 0" mass="0.001"'
+                     ' diaginertia="1e-6 1e-6 1e-6"/></body>' for i in range(501))
+    path = tmp_path / "r.xml"
+    path.write_text(robot_xml(PLANAR + GEOM + bodies))
+    assert load_robot(path, dry_run=False).mass == pytest.approx(10.501)
 
 
 def test_missing_file_and_unknown_name(tmp_path: Path) -> None:

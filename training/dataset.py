@@ -314,19 +314,19 @@ class Dataset:
 
     def _positions(self, e0: int, e1: int, sel: np.ndarray) -> np.ndarray:
         """Positions (E_b, T, n, 2) [m] of experiments ``sel`` (inside the block [e0, e1));
-        DatasetError naming the file and the sample where one inside an experiment's length is
-        non-finite or beyond :data:`~scn_mujoco.arenas.MAX_ARENA_SIZE` (the generator writes
-        neither; a feature built from one overflows float32)."""
+        DatasetError naming the file and the sample where one is non-finite or beyond
+        :data:`~scn_mujoco.arenas.MAX_ARENA_SIZE` (the generator writes neither: after an
+        experiment's end it holds each agent's last position, which padded windows read; a
+        feature built from such a value overflows float32)."""
         pos = self.positions[:, :, :, e0:e1].transpose(3, 0, 2, 1)[sel - e0]
-        inside = np.arange(pos.shape[1])[None, :] < self.lengths[sel][:, None]
         with np.errstate(invalid="ignore"):
-            bad = inside[:, :, None] & ~(np.abs(pos) <= MAX_ARENA_SIZE).all(axis=-1)
+            bad = ~(np.abs(pos) <= MAX_ARENA_SIZE).all(axis=-1)
         if bad.any():
             e, t, i = (int(v[0]) for v in np.nonzero(bad))
             raise DatasetError(
                 f"{self.path}: experiment {int(sel[e])}, agent {i}, step {t} is at "
-                f"{brief(pos[e, t, i].tolist())} inside the experiment's length (non-finite or"
-                f" beyond {MAX_ARENA_SIZE:g} m): not a dataset this program wrote")
+                f"{brief(pos[e, t, i].tolist())} (non-finite or beyond {MAX_ARENA_SIZE:g} m):"
+                " not a dataset this program wrote")
         return pos
 
     def examples(
