@@ -529,7 +529,8 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
     check_datasets(suite, out, workers)
     out.mkdir(parents=True, exist_ok=True)
     index_path = out / INDEX_NAME
-    _write_json(index_path, index)
+    if not index_path.exists():  # an existing index changes only when a dataset or cell lands
+        _write_json(index_path, index)
     for entry in suite.datasets:
         target = out / entry.out
         spec = DatasetSpec(entry.arena, entry.agents, entry.experiments, entry.seed, entry.robot)

@@ -166,6 +166,24 @@ def test_an_index_holding_nan_is_refused_and_kept(swept: Path, tmp_path: Path,
     assert index.read_bytes() == before  # a NaN index was rewritten (and failed: exit 1)
 
 
+def test_a_cell_refused_on_resume_leaves_the_index_byte_for_byte(
+        swept: Path, tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "copy"
+    shutil.copytree(swept, out)
+    index = out / "sweep.json"
+    data = json.loads(index.read_text())
+    for record in data["cells"].values():
+        record["done"] = False
+    index.write_text(json.dumps(data))  # not as the sweep writes it: any rewrite shows
+    config = next((out / "cells").glob("*/config.json"))
+    config.write_bytes(config.read_bytes()[:100])
+    before = index.read_bytes()
+    code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "config.json is unreadable" in err
+    assert index.read_bytes() == before
+
+
 def test_another_suite_into_the_same_out_is_refused(swept: Path, tmp_path: Path,
                                                     checkpoints: Path,
                                                     capsys: pytest.CaptureFixture[str]):
