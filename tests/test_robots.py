@@ -199,7 +199,7 @@ def test_assets_are_found_where_dm_control_reads_them(tmp_path: Path) -> None:
 
 def test_includes_go_eight_deep(tmp_path: Path) -> None:
     for depth in range(1, 10):
-        inner = '<include file="p%d.xml"/>' % (depth + 1) if depth < 9 else ""
+        inner = f'<include file="p{depth + 1}.xml"/>' if depth < 9 else ""
         (tmp_path / f"p{depth}.xml").write_text(f"<mujoco>{inner}</mujoco>")
     path = tmp_path / "r.xml"
     path.write_text(robot_xml(PLANAR + GEOM).replace("<worldbody>",
