@@ -217,24 +217,35 @@ def _prescan(path: Path) -> str:
         RobotContractError naming the file and the bound. A file that is not XML passes (the
         MJCF reader that follows says why, with the bounds on its size already checked).
     """
-    where = f"robot file {path}"
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
-    counts = {"elements": 0, "assets": 0}
-    unnamed: dict[str, int] = {}
-    digest = hashlib.sha256()
-    nameable = _nameable_tags()
-    read_assets: set[str] = set()
+    scan = _Prescan(f"robot file {path}")
+    scan.file(str(path), (os.path.realpath(path),))
+    return scan.digest.hexdigest()
 
-    def read(file: str, limit: int, what: str) -> bytes | None:
-        data = _read_bounded(file, limit, what, where)
-        digest.update(f"{file}\0{-1 if data is None else len(data)}\0".encode())
-        digest.update(data or b"")
+
+class _Prescan:
+    """The state of one :func:`_prescan`: counts, the files read and their digest."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False)
+        self.elements = 0
+        self.asset_bytes = 0
+        self.unnamed: dict[str, int] = {}
+        self.assets: set[str] = set()
+        self.digest = hashlib.sha256()
+        self.nameable = _nameable_tags()
+
+    def read(self, file: str, limit: int, what: str) -> bytes | None:
+        data = _read_bounded(file, limit, what, self.where)
+        self.digest.update(f"{file}\0{-1 if data is None else len(data)}\0".encode())
+        self.digest.update(data or b"")
         return data
 
-    def scan(file: str, chain: tuple[str, ...]) -> None:
-        text = read(file, MAX_MJCF_BYTES, "MJCF file")
+    def file(self, file: str, chain: tuple[str, ...]) -> None:
+        """One MJCF file; ``chain``: the real paths of the files including it, itself last."""
+        text = self.read(file, MAX_MJCF_BYTES, "MJCF file")
         try:
-            root = etree.fromstring(text, parser) if text else None
+            root = etree.fromstring(text, self.parser) if text else None
         except (etree.LxmlError, ValueError):
             return
         if root is None:
@@ -242,57 +253,62 @@ def _prescan(path: Path) -> str:
         if root.getroottree().docinfo.doctype:
             # dm_control's reader expands internal entities: a few hundred bytes of nested
             # entities are 20,000 elements past every count below (MuJoCo's own takes none)
-            raise RobotContractError(f"{where}: {file} declares a DTD (<!DOCTYPE ...>); MJCF"
-                                     " files take no DTD or entities")
+            raise RobotContractError(f"{self.where}: {file} declares a DTD (<!DOCTYPE ...>);"
+                                     " MJCF files take no DTD or entities")
         folder = os.path.dirname(file)  # as written: dm_control resolves from it, not the link
         compiler = root.find("compiler")
         dirs = {d: compiler.get(d) if compiler is not None else None for d in _ASSET_DIRS}
         for element in root.iter(tag=etree.Element):
-            counts["elements"] += 1
-            if counts["elements"] > MAX_ELEMENTS:
-                raise RobotContractError(f"{where}: more than {MAX_ELEMENTS:,} MJCF elements"
-                                         " (includes counted in): too big for a robot")
             tag = str(element.tag)
-            if element.get("name") is None and tag in nameable \
-                    and not any(a.tag == "default" for a in element.iterancestors()):
-                unnamed[tag] = unnamed.get(tag, 0) + 1
-                if unnamed[tag] > MAX_UNNAMED_PER_TAG:
-                    raise RobotContractError(
-                        f"{where}: more than {MAX_UNNAMED_PER_TAG} unnamed <{tag}> elements"
-                        " (writing the model names each by a search of its siblings, which is"
-                        " quadratic); name them or merge them")
-            _check_cells(element, tag, where)
+            self.count(element, tag)
+            _check_cells(element, tag, self.where)
             for key, value in element.attrib.items():
                 if not str(key).startswith("file") or not value:
                     continue
                 if tag == "include":
-                    target = os.path.join(folder, value)
-                    real = os.path.realpath(target)  # for the cycle only
-                    if real in chain or len(chain) > MAX_INCLUDE_DEPTH:
-                        raise RobotContractError(
-                            f"{where}: <include file={value!r}> "
-                            + ("includes a file that includes it" if real in chain else
-                               f"goes more than {MAX_INCLUDE_DEPTH} includes deep"))
-                    scan(target, (*chain, real))
-                    continue
-                asset = _asset_path(folder, tag, value, dirs)
-                if asset in read_assets:
-                    continue
-                read_assets.add(asset)
-                data = read(asset, MAX_ASSET_BYTES, f"<{tag}> file")
-                counts["assets"] += len(data or b"")
-                if counts["assets"] > MAX_ASSETS_TOTAL_BYTES:
-                    raise RobotContractError(f"{where}: its asset files hold more than"
-                                             f" {MAX_ASSETS_TOTAL_BYTES // 2**20} MiB")
-                if data and data.startswith(_PNG_SIGNATURE) and len(data) >= 24:
-                    width, height = (int.from_bytes(data[i:i + 4], "big") for i in (16, 20))
-                    if width * height > MAX_GRID_CELLS:
-                        raise RobotContractError(
-                            f"{where}: <{tag}> file {asset} is a {width} x {height} image, more"
-                            f" than {MAX_GRID_CELLS:,} cells")
+                    self.include(os.path.join(folder, value), value, chain)
+                else:
+                    self.asset(_asset_path(folder, tag, value, dirs), tag)
 
-    scan(str(path), (os.path.realpath(path),))
-    return digest.hexdigest()
+    def count(self, element: etree._Element, tag: str) -> None:
+        self.elements += 1
+        if self.elements > MAX_ELEMENTS:
+            raise RobotContractError(f"{self.where}: more than {MAX_ELEMENTS:,} MJCF elements"
+                                     " (includes counted in): too big for a robot")
+        if element.get("name") is not None or tag not in self.nameable \
+                or any(a.tag == "default" for a in element.iterancestors()):
+            return
+        self.unnamed[tag] = self.unnamed.get(tag, 0) + 1
+        if self.unnamed[tag] > MAX_UNNAMED_PER_TAG:
+            raise RobotContractError(
+                f"{self.where}: more than {MAX_UNNAMED_PER_TAG} unnamed <{tag}> elements"
+                " (writing the model names each by a search of its siblings, which is"
+                " quadratic); name them or merge them")
+
+    def include(self, target: str, value: str, chain: tuple[str, ...]) -> None:
+        real = os.path.realpath(target)  # for the cycle only
+        if real in chain or len(chain) > MAX_INCLUDE_DEPTH:
+            raise RobotContractError(
+                f"{self.where}: <include file={value!r}> "
+                + ("includes a file that includes it" if real in chain else
+                   f"goes more than {MAX_INCLUDE_DEPTH} includes deep"))
+        self.file(target, (*chain, real))
+
+    def asset(self, asset: str, tag: str) -> None:
+        if asset in self.assets:
+            return
+        self.assets.add(asset)
+        data = self.read(asset, MAX_ASSET_BYTES, f"<{tag}> file")
+        self.asset_bytes += len(data or b"")
+        if self.asset_bytes > MAX_ASSETS_TOTAL_BYTES:
+            raise RobotContractError(f"{self.where}: its asset files hold more than"
+                                     f" {MAX_ASSETS_TOTAL_BYTES // 2**20} MiB")
+        if data and data.startswith(_PNG_SIGNATURE) and len(data) >= 24:
+            width, height = (int.from_bytes(data[i:i + 4], "big") for i in (16, 20))
+            if width * height > MAX_GRID_CELLS:
+                raise RobotContractError(
+                    f"{self.where}: <{tag}> file {asset} is a {width} x {height} image, more"
+                    f" than {MAX_GRID_CELLS:,} cells")
 
 
 def _check_numbers(root: mjcf.RootElement, where: str) -> None:
