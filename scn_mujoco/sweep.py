@@ -451,7 +451,8 @@ def _load_index(out: Path, suite: Suite) -> dict[str, Any]:
     try:
         index = read_json(index_path)
         same = (index["format"] == SWEEP_FORMAT and index["suite_sha256"] == suite.digest)
-        if not (isinstance(index.get("cells"), dict) and isinstance(index.get("datasets"), dict)):
+        if not (isinstance(index.get("cells"), dict) and isinstance(index.get("datasets"), dict)
+                and all(isinstance(r, dict) for r in index["cells"].values())):
             raise TypeError("not a sweep index")
     except (OSError, ValueError, KeyError, TypeError):
         raise ConfigError(f"{index_path} is unreadable; delete {out} or choose another --out"

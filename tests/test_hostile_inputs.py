@@ -923,6 +923,10 @@ FORGED_STATES = {
     "max_examples -5": (_set("training.options.max_examples", -5), "--max-examples"),
     "datasets a number": (_set("training.options.dataset", 3), "dataset 3"),
     "lr text": (_set("training.options.lr", "fast"), "records options"),
+    # resumed before: the recorded rate replaced it, but no program writes it
+    "optimizer lr text": (lambda m: m["optimizer_param_groups"][0].update(lr="fast"),
+                          "optimizer_param_groups.0.lr should be a finite number >= 0, holds"
+                          " 'fast'"),
 }
 
 

@@ -166,6 +166,20 @@ def test_an_index_holding_nan_is_refused_and_kept(swept: Path, tmp_path: Path,
     assert index.read_bytes() == before  # a NaN index was rewritten (and failed: exit 1)
 
 
+def test_an_index_whose_cell_record_is_not_an_object_is_refused(
+        swept: Path, tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "copy"
+    shutil.copytree(swept, out)
+    index = out / "sweep.json"
+    data = json.loads(index.read_text())
+    data["cells"] = {name: "x" for name in data["cells"]}  # was taken as "not done" and rerun
+    index.write_text(json.dumps(data))
+    code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
+                         "--quiet"], capsys)
+    assert code == 2 and "sweep.json is unreadable" in err
+    assert json.loads(index.read_text()) == data
+
+
 def test_a_cell_refused_on_resume_leaves_the_index_byte_for_byte(
         swept: Path, tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str]):
     out = tmp_path / "copy"

@@ -317,12 +317,20 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
     groups = meta.get("optimizer_param_groups", [])
     if not isinstance(groups, list) or not all(isinstance(g, dict) for g in groups):
         raise bad("optimizer_param_groups", "an array of objects")
+    for i, group in enumerate(groups):  # RMSProp's numbers, as torch writes them
+        for key in ("lr", "alpha", "eps", "momentum", "weight_decay"):
+            v = group.get(key, 0.0)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
+                raise bad(f"optimizer_param_groups.{i}.{key}", "a finite number >= 0")
 
 
 def _get(meta: Mapping[str, Any], dotted: str) -> Any:
     v: Any = meta
     for part in dotted.split("."):
-        v = v.get(part) if isinstance(v, dict) else None
+        if isinstance(v, list) and part.isdigit() and int(part) < len(v):
+            v = v[int(part)]
+        else:
+            v = v.get(part) if isinstance(v, dict) else None
     return v
 
 
