@@ -361,3 +361,58 @@ def test_footprint_of_tilted_and_mesh_geoms(geom: str, radius: float, tmp_path: 
                                                      f'<mujoco model="r">{assets}'))
     got = load_robot(path, dry_run=False).footprint_radius
     assert radius - 1e-6 <= got <= radius + 1e-4  # (mesh vertices are float32; a ring sampled)
+
+
+def _stl_prism(radius: float, half_height: float) -> bytes:
+    """A binary STL of an octagonal prism's side walls (16 triangles)."""
+    import struct
+
+    a = np.arange(9) * np.pi / 4
+    ring = np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1)
+    tris = []
+    for (x0, y0), (x1, y1) in zip(ring[:-1], ring[1:], strict=True):
+        lo0, lo1 = (x0, y0, -half_height), (x1, y1, -half_height)
+        hi0, hi1 = (x0, y0, half_height), (x1, y1, half_height)
+        tris += [(lo0, lo1, hi1), (lo0, hi1, hi0)]
+    out = bytearray(bytes(80) + struct.pack("<I", len(tris)))
+    for tri in tris:
+        out += struct.pack("<12fH", 0.0, 0.0, 0.0, *np.ravel(tri), 0)
+    return bytes(out)
+
+
+def _png_rgb(width: int, height: int) -> bytes:
+    """A real (decodable) PNG of a grey image."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+    rows = b"".join(b"\x00" + b"\x80" * (3 * width) for _ in range(height))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2,
+                                                             0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+
+
+def test_a_menagerie_style_robot_with_mesh_and_texture_files_loads(tmp_path: Path) -> None:
+    """meshdir and texturedir naming one folder (as Menagerie models do): nothing refused, the
+    footprint read from the STL file's vertices, each asset read once."""
+    from scn_mujoco.robots import _Prescan
+
+    (tmp_path / "assets").mkdir()
+    (tmp_path / "assets" / "body.stl").write_bytes(_stl_prism(0.22, 0.1))
+    (tmp_path / "assets" / "skin.png").write_bytes(_png_rgb(16, 16))
+    path = tmp_path / "robot.xml"
+    path.write_text(robot_xml(
+        PLANAR + GEOM.replace('size="0.2 0.1"', 'size="0.1 0.1"')
+        + '<geom type="mesh" mesh="body" mass="1" material="skin"/>').replace(
+        '<mujoco model="r">',
+        '<mujoco model="r"><compiler meshdir="assets" texturedir="assets"/><asset>'
+        '<mesh name="body" file="body.stl"/><texture name="skin" type="2d" file="skin.png"/>'
+        '<material name="skin" texture="skin"/></asset>'))
+    spec = load_robot(path)
+    assert 0.22 - 1e-6 <= spec.footprint_radius <= 0.22 + 1e-6  # the mesh, not the 0.1 disc
+    scan = _Prescan("x")
+    scan.file(str(path), (str(path),))
+    assert sorted(scan.assets) == [str(tmp_path / "assets" / "body.stl"),
+                                   str(tmp_path / "assets" / "skin.png")]
