@@ -152,50 +152,54 @@ def test_rerun_of_a_finished_sweep_does_nothing(swept: Path, tmp_path: Path, che
     assert json.loads((swept / "sweep.json").read_text())["cells"] == json.loads(before)["cells"]
 
 
-def test_an_index_holding_nan_is_refused_and_kept(swept: Path, tmp_path: Path,
-                                                  checkpoints: Path,
-                                                  capsys: pytest.CaptureFixture[str]):
+def _resume_damaged(swept: Path, tmp_path: Path, checkpoints: Path, capsys, damage) -> tuple:
+    """Copy the finished sweep, ``damage(out, index_path)`` it, resume it; returns
+    (exit code, stderr, index bytes before, index bytes after)."""
     out = tmp_path / "copy"
     shutil.copytree(swept, out)
     index = out / "sweep.json"
-    index.write_text(index.read_text().replace('"wall_time_s": ', '"wall_time_s": NaN, "x": ', 1))
+    damage(out, index)
     before = index.read_bytes()
     code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
                          "--quiet"], capsys)
+    return code, err, before, index.read_bytes()
+
+
+def _edit_index(index: Path, edit) -> None:
+    data = json.loads(index.read_text())
+    edit(data)
+    index.write_text(json.dumps(data))  # not as the sweep writes it: any rewrite shows
+
+
+def test_an_index_holding_nan_is_refused_and_kept(swept: Path, tmp_path: Path,
+                                                  checkpoints: Path,
+                                                  capsys: pytest.CaptureFixture[str]):
+    def damage(out: Path, index: Path) -> None:
+        index.write_text(index.read_text().replace('"wall_time_s": ',
+                                                   '"wall_time_s": NaN, "x": ', 1))
+    code, err, before, after = _resume_damaged(swept, tmp_path, checkpoints, capsys, damage)
     assert code == 2 and err.count("\n") == 1 and "sweep.json is unreadable" in err
-    assert index.read_bytes() == before  # a NaN index was rewritten (and failed: exit 1)
+    assert after == before  # a NaN index was rewritten (and failed: exit 1)
 
 
 def test_an_index_whose_cell_record_is_not_an_object_is_refused(
         swept: Path, tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str]):
-    out = tmp_path / "copy"
-    shutil.copytree(swept, out)
-    index = out / "sweep.json"
-    data = json.loads(index.read_text())
-    data["cells"] = {name: "x" for name in data["cells"]}  # was taken as "not done" and rerun
-    index.write_text(json.dumps(data))
-    code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
-                         "--quiet"], capsys)
-    assert code == 2 and "sweep.json is unreadable" in err
-    assert json.loads(index.read_text()) == data
+    def damage(out: Path, index: Path) -> None:  # was taken as "not done" and rerun
+        _edit_index(index, lambda d: d.update(cells={name: "x" for name in d["cells"]}))
+    code, err, before, after = _resume_damaged(swept, tmp_path, checkpoints, capsys, damage)
+    assert code == 2 and err.count("\n") == 1 and "sweep.json is unreadable" in err
+    assert after == before
 
 
 def test_a_cell_refused_on_resume_leaves_the_index_byte_for_byte(
         swept: Path, tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str]):
-    out = tmp_path / "copy"
-    shutil.copytree(swept, out)
-    index = out / "sweep.json"
-    data = json.loads(index.read_text())
-    for record in data["cells"].values():
-        record["done"] = False
-    index.write_text(json.dumps(data))  # not as the sweep writes it: any rewrite shows
-    config = next((out / "cells").glob("*/config.json"))
-    config.write_bytes(config.read_bytes()[:100])
-    before = index.read_bytes()
-    code, _, err = _cli(["sweep", str(_suite(tmp_path, checkpoints)), "--out", str(out),
-                         "--quiet"], capsys)
+    def damage(out: Path, index: Path) -> None:
+        _edit_index(index, lambda d: [r.update(done=False) for r in d["cells"].values()])
+        config = next((out / "cells").glob("*/config.json"))
+        config.write_bytes(config.read_bytes()[:100])
+    code, err, before, after = _resume_damaged(swept, tmp_path, checkpoints, capsys, damage)
     assert code == 2 and err.count("\n") == 1 and "config.json is unreadable" in err
-    assert index.read_bytes() == before
+    assert after == before
 
 
 def test_another_suite_into_the_same_out_is_refused(swept: Path, tmp_path: Path,
