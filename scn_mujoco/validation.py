@@ -127,6 +127,17 @@ def brief(value: object, limit: int = 60) -> str:
     return r if len(r) <= limit else r[:limit - 3] + "..."
 
 
+def in_range(value: object, low: float = -math.inf, high: float = math.inf, *,
+             integer: bool = False, open_high: bool = False) -> bool:
+    """``value``, read from a file, is a number (not a bool; an int where ``integer``), finite,
+    and in [low, high] (or [low, high) where ``open_high``)."""
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+        return False
+    if isinstance(value, float) and not math.isfinite(value):
+        return False
+    return low <= value and (value < high if open_high else value <= high)
+
+
 def human_bytes(n: float) -> str:
     """``n`` bytes as a short human-readable figure (binary units)."""
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):

@@ -39,7 +39,7 @@ from scn_mujoco.constants import K as K_BRAID
 from scn_mujoco.errors import CheckpointError
 from scn_mujoco.io import read_json
 from scn_mujoco.topology.tokens import token_names
-from scn_mujoco.validation import brief
+from scn_mujoco.validation import brief, in_range
 
 from .features import ACTION_FEATURES, AGENT_ORDER, POSITION_SCALE, FeatureLayout
 from .model import ModelConfig, TopologyPredictor
@@ -283,7 +283,7 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
 
     def integer(key: str, lo: int, hi: int) -> None:
         v = _get(meta, key)
-        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+        if not in_range(v, lo, hi, integer=True):
             raise bad(key, f"an integer in [{lo}, {hi}]")
 
     for key, kind in (("hyperparameters", dict), ("windows", dict), ("feature_layout", dict),
@@ -301,8 +301,7 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
         integer(f"hyperparameters.{key}", 1, _MAX_SIZE)
     integer("hyperparameters.layers", 1, 64)
     dropout = _get(meta, "hyperparameters.dropout")
-    if isinstance(dropout, bool) or not isinstance(dropout, (int, float)) \
-            or not 0 <= dropout < 1:
+    if not in_range(dropout, 0, 1, open_high=True):
         raise bad("hyperparameters.dropout", "a probability in [0, 1)")
     # the windows are the project's: the planner enumerates every braid word of length K
     # (K = 100 exhausted memory) and the features are built for T_p + T_f steps
@@ -320,7 +319,7 @@ def check_description(weights: Path, meta: Mapping[str, Any]) -> None:
     for i, group in enumerate(groups):  # RMSProp's numbers, as torch writes them
         for key in ("lr", "alpha", "eps", "momentum", "weight_decay"):
             v = group.get(key, 0.0)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
+            if not in_range(v, 0):
                 raise bad(f"optimizer_param_groups.{i}.{key}", "a finite number >= 0")
 
 

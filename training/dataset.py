@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -48,7 +49,7 @@ from scn_mujoco.arenas import MAX_ARENA_SIZE, Arena, make_arena
 from scn_mujoco.constants import DT, T_F, T_H, T_P, TIME_LIMIT
 from scn_mujoco.constants import K as K_BRAID
 from scn_mujoco.errors import DatasetError, ScnError
-from scn_mujoco.validation import brief
+from scn_mujoco.validation import brief, in_range
 
 from .examples import STATUS_DROPPED, STATUS_VALID, build_examples
 from .windows import PROJECT_WINDOWS, WindowSpec, label_window_set
@@ -443,7 +444,7 @@ def _int(path: Path, f: h5py.File, key: str, lo: int, hi: int | None = None) -> 
     v = f.attrs[key]
     if isinstance(v, np.generic):
         v = v.item()
-    if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+    if not in_range(v, lo, math.inf if hi is None else hi, integer=True):
         want = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
         raise DatasetError(f"{path}: attribute {key!r} should be {want}, holds {brief(v)}")
     return v
@@ -485,7 +486,7 @@ def check_attrs(path: Path, f: h5py.File) -> None:
                                f" step is {DT} s")
     if "explore" in f.attrs:
         ex = _attr(f.attrs["explore"])
-        if not isinstance(ex, (int, float)) or isinstance(ex, bool) or not 0 <= ex <= 1:
+        if not in_range(ex, 0, 1):
             raise DatasetError(f"{path}: attribute 'explore' should be a probability, holds"
                                f" {brief(ex)}")
     for key in ("robot", "robot_sha256"):

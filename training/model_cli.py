@@ -225,6 +225,7 @@ def _resolve_options(args: argparse.Namespace, out: Path, meta: dict[str, Any] |
 def _check_recorded_options(recorded: dict[str, Any], out: Path) -> None:
     """CheckpointError unless the options a checkpoint records are ones ``train`` accepts."""
     from scn_mujoco.errors import CheckpointError
+    from scn_mujoco.validation import brief
 
     problem = None
     try:
@@ -233,13 +234,13 @@ def _check_recorded_options(recorded: dict[str, Any], out: Path) -> None:
         problem = str(exc)
     files = recorded["dataset"]
     if not (isinstance(files, list) and files and all(isinstance(p, str) for p in files)):
-        problem = f"dataset {str(files)[:60]} is not a list of files"
+        problem = f"dataset {brief(files)} is not a list of files"
     for k in ("no_action", "explored_only"):
         if not isinstance(recorded[k], bool):
-            problem = f"{k} {str(recorded[k])[:60]} is not true or false"
+            problem = f"{k} {brief(recorded[k])} is not true or false"
     for k in ("windows", "action_features"):
         if not isinstance(recorded[k], str):
-            problem = f"{k} {str(recorded[k])[:60]} is not text"
+            problem = f"{k} {brief(recorded[k])} is not text"
     if problem is not None:
         raise CheckpointError(f"--resume: checkpoint {out} records options train would refuse"
                               f" ({problem})")

@@ -22,7 +22,7 @@ import torch
 
 from scn_mujoco.constants import K as K_DEFAULT
 from scn_mujoco.errors import CheckpointError, ConfigError
-from scn_mujoco.validation import brief
+from scn_mujoco.validation import brief, in_range
 
 from .features import ACTION_FEATURES
 from .model import ModelConfig
@@ -201,11 +201,8 @@ def _of_type(v: Any, kind: str) -> bool:
     """``v`` is a JSON value of a field annotated ``kind`` (counts and sums are >= 0)."""
     if kind.endswith(" | None"):
         return v is None or _of_type(v, kind[:-7])
-    if kind == "int":
-        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
-    if kind == "float":
-        return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                and v >= 0)
+    if kind in ("int", "float"):
+        return in_range(v, 0, integer=kind == "int")
     if kind == "str":
         return isinstance(v, str)
     if kind.startswith("list["):
