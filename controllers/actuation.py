@@ -41,6 +41,7 @@ def _mass_matrix_diagonal(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
 class _Static(NamedTuple):
     """What a driver derives from the compiled model alone (shared by a world's drivers)."""
 
+    inertia: np.ndarray
     kinds: np.ndarray
     gear: np.ndarray
     damping: np.ndarray
@@ -69,7 +70,13 @@ def _static(world: World, tracking_period: float) -> _Static:
     acts = np.maximum(act, 0)
     kp = m.actuator_gainprm[acts, 0]
     kv = -m.actuator_biasprm[acts, 2]
+    # The joint-space inertia of the planar joints in the model's reference pose: the slides'
+    # is the robot's mass anywhere, the hinge's depends on the pose of an arm above the base,
+    # and read from the state a driver was made in it carried one episode into the next.
+    reference = mujoco.MjData(m)
+    mujoco.mj_forward(m, reference)
     static = per_world[tracking_period] = _Static(
+        inertia=_mass_matrix_diagonal(m, reference)[world.index.dof],  # (n, 3)
         kinds=kinds,
         gear=gear,
         damping=m.dof_damping[world.index.dof],  # (n, 3)
@@ -90,15 +97,14 @@ class ActuatorDriver:
 
     def __init__(self, world: World, tracking_period: float = 0.02) -> None:
         self.world = world
-        m, d = world.model, world.data
+        d = world.data
         static = _static(world, tracking_period)
         self.kinds = static.kinds
         self.act = world.index.actuator
         self.dof = world.index.dof
         self.qpos = world.index.qpos
         self.gear = static.gear
-        mujoco.mj_forward(m, d)
-        self.inertia = _mass_matrix_diagonal(m, d)[self.dof]  # (n, 3), at the current state
+        self.inertia = static.inertia
         self.damping = static.damping
         self.tracking_steps = static.tracking_steps
         self.masses = world.masses

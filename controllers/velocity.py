@@ -61,6 +61,7 @@ class VelocityController:
                 self.model, {jx: limits.linear, jy: limits.linear, jz: limits.angular}
             )
         ]
+        self._linear, self._angular = float(limits.linear), float(limits.angular)
         self._q = self.model.qpos0.copy()
 
     def joint_velocities(self, q_planar: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
@@ -71,6 +72,15 @@ class VelocityController:
             twist: desired base velocity (vx, vy, wz) in the world frame, shape (3,).
             dt: integration time of the IK step [s] (the control step).
         """
+        # The command brought within the limits first, keeping its direction: the IK alone
+        # clipped each slide on its own (1e6, 1e5 m/s drove at 45 degrees instead of 5.7) and
+        # traded translation for an out-of-range yaw rate (100 rad/s left 0.05 m/s of 1 m/s).
+        vx, vy, wz = (float(t) for t in twist)
+        largest = max(abs(vx), abs(vy))
+        if largest > self._linear:
+            scale = self._linear / largest
+            vx, vy = vx * scale, vy * scale
+        twist = (vx, vy, min(max(wz, -self._angular), self._angular))
         self._q[self._qadr] = q_planar
         self.configuration.update(self._q)
         pose = self.configuration.get_transform_frame_to_world(self.base, "body")

@@ -164,9 +164,47 @@ class LocalBackend(Backend):
             self.worker_init()
             yield from map(fn, tasks)
             return
-        with mp.get_context("spawn").Pool(procs, initializer=self.worker_init) as pool:
-            it = pool.imap(fn, tasks) if ordered else pool.imap_unordered(fn, tasks)
-            yield from it
+        yield from process_map(fn, tasks, procs, initializer=self.worker_init, ordered=ordered)
+
+
+def process_map(fn: Callable[[T], R], tasks: Sequence[T], procs: int, *,
+                initializer: Callable[[], None] | None = None, ordered: bool = True
+                ) -> Iterator[R]:
+    """``fn`` over ``tasks`` in ``procs`` ``spawn`` processes: results in task order, or in
+    completion order without ``ordered``.
+
+    A worker that dies (a signal such as the out-of-memory killer's, ``os._exit`` in a plug-in)
+    raises :class:`BackendError` here: ``multiprocessing.Pool`` replaced the worker and waited
+    forever for the task it had lost. On any exit from the loop (an error, Ctrl-C, the consumer
+    stopping) the workers are stopped at once rather than left to finish their tasks.
+    """
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    executor = ProcessPoolExecutor(procs, mp_context=mp.get_context("spawn"),
+                                   initializer=initializer)
+    try:
+        futures = [executor.submit(fn, task) for task in tasks]
+        if ordered:
+            for future in futures:
+                yield future.result()
+        else:
+            order = {future: i for i, future in enumerate(futures)}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=order.__getitem__):
+                    yield future.result()
+    except BrokenProcessPool:
+        raise BackendError(
+            "a worker process died while running a task (killed by a signal, such as the"
+            " out-of-memory killer's, or ended by os._exit); the tasks finished before it are"
+            " kept: run the command again to resume") from None
+    finally:
+        for process in list(getattr(executor, "_processes", {}).values()):
+            if process.is_alive():  # (shutdown alone waits for the running tasks)
+                process.terminate()
+        executor.shutdown(wait=True, cancel_futures=True)
 
 
 _WORKER_READY: set[str] = set()  # worker_init functions already run in this process

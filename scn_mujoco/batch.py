@@ -81,6 +81,19 @@ class EpisodeResult:
         return int(self.positions.shape[0] - 1)
 
 
+def check_batch_robot(robot: RobotSpec, option: str | None = None) -> None:
+    """ConfigError, naming ``option``, unless the batch runner (datasets) can drive ``robot``:
+    it sets one control per 0.2 s step, which motor and velocity actuators take as they are;
+    a position actuator needs the reference moved inside the step (the ActuatorDriver of
+    ``run``, ``evaluate`` and the environments does that, the batch runner does not)."""
+    if robot.actuator_kind not in (ACTUATOR_MOTOR, ACTUATOR_VELOCITY):
+        where = f"{option}: " if option else ""
+        raise ConfigError(
+            f"{where}robot {robot.name} ({robot.path}) has {robot.actuator_kind} actuators on"
+            " its slides; datasets are generated with motor or velocity actuators only (run,"
+            " evaluate and the environments drive position actuators too)")
+
+
 class BatchRunner:
     """Runs social-force episodes of one arena, agent count and robot on one compiled world.
 
@@ -91,11 +104,7 @@ class BatchRunner:
     """
 
     def __init__(self, scenario: Scenario, robot: RobotSpec, lanes: int = LANES) -> None:
-        if robot.actuator_kind not in (ACTUATOR_MOTOR, ACTUATOR_VELOCITY):
-            raise ConfigError(
-                f"the batch runner drives motor or velocity actuators, robot {robot.name!r} has"
-                f" {robot.actuator_kind}"
-            )
+        check_batch_robot(robot)
         if lanes < 1:
             raise ConfigError(f"lanes must be positive, got {lanes}")
         self.arena = scenario.arena

@@ -130,7 +130,19 @@ def _raised_in(exc: BaseException) -> tuple[str | None, str, str | None]:
 def describe_error(exc: BaseException, debug: bool = False) -> tuple[str, int]:
     """The one line reporting ``exc`` and the exit code (2 for errors, 1 for internal errors
     and for exceptions raised in the user's own code, e.g. a plug-in's ``act``). ``debug``: the
-    traceback is printed too, so the line does not suggest ``--debug``."""
+    traceback is printed too, so the line does not suggest ``--debug``. What the exception was
+    raised while doing (:func:`scn_mujoco.errors.in_context`) follows the line's label."""
+    line, code = _describe(exc, debug)
+    context = getattr(exc, "scn_context", None)
+    if isinstance(context, str) and context:
+        program, _, rest = line.partition(": ")
+        label, _, message = rest.partition(": ")
+        line = f"{program}: {label}: {context}: {message}"
+    return line, code
+
+
+def _describe(exc: BaseException, debug: bool) -> tuple[str, int]:
+    """:func:`describe_error` before the exception's context is added."""
     lib, where, user = _raised_in(exc)
     if isinstance(exc, ScnError) and user is None:  # (one a plug-in's act raises is its error)
         return f"scn-mujoco: error: {one_line(exc)}", 2

@@ -29,6 +29,10 @@ from scn_mujoco.validation import MAX_STEPS, split_names
 DEMO_POLICIES = ("scn", "sf", "sf", "sf")
 
 
+#: Agents of a run that lists a single policy and no robots (``RunConfig``, ``run --agents``).
+DEFAULT_AGENTS = 4
+
+
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
     """One episode's full description.
@@ -37,7 +41,8 @@ class RunConfig:
         arena: arena name (``atrium``, ``hallway``).
         arena_sizes: keyword sizes of the arena [m], e.g. ``{"radius": 5.0}`` (default sizes
             when empty).
-        n_agents: number of agents n.
+        n_agents: number of agents n (None, the default: one per policy where several are
+            listed, else one per robot of ``robots``, else 4, as ``run --agents``).
         policies: one policy name for all agents, or one per agent (registry names or
             ``"pkg.module:factory"`` import paths).
         robot: robot of the planning agents (every agent that is not a crowd policy such as
@@ -61,7 +66,7 @@ class RunConfig:
 
     arena: str = "atrium"
     arena_sizes: Mapping[str, float] = dataclasses.field(default_factory=dict)
-    n_agents: int = 4
+    n_agents: int | None = None
     policies: tuple[str, ...] = ("sf",)
     robot: str = "disc"
     crowd_robot: str | None = None
@@ -84,6 +89,9 @@ class RunConfig:
         set_(self, "policies", policies_from_text(policies))
         if self.robots is not None:
             set_(self, "robots", tuple(str(r) for r in self.robots))
+        if self.n_agents is None:
+            set_(self, "n_agents", len(self.policies) if len(self.policies) > 1 else
+                 len(self.robots) if self.robots else DEFAULT_AGENTS)
         set_(self, "arena_sizes", dict(self.arena_sizes))
         if not isinstance(self.options, Mapping) or not all(
                 isinstance(v, Mapping) for v in self.options.values()):

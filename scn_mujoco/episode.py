@@ -68,6 +68,9 @@ class Episode:
         world: the compiled scene.
         policies: one policy object per agent (shared instances repeat).
         simulator: the loop.
+        seed_globals: whether building the policies seeds the global random generators from
+            the scenario's seed where a plug-in takes part (:func:`~scn_mujoco.policies.
+            seed_global_random`).
     """
 
     config: RunConfig
@@ -77,6 +80,7 @@ class Episode:
     world: World
     policies: list[Policy]
     simulator: Simulator
+    seed_globals: bool = True
 
     @property
     def n_agents(self) -> int:
@@ -114,7 +118,8 @@ class Episode:
             self.scenario = make_scenario(self.config, self.scenario.arena)
         self.policies = make_policies(self.names, self.scenario, self.robots,
                                       checkpoint=self.config.checkpoint,
-                                      options=self.config.options, dt=self.config.dt)
+                                      options=self.config.options, dt=self.config.dt,
+                                      seed_globals=self.seed_globals)
         self.simulator = _simulator(self.config, self.world, self.policies, self.scenario,
                                     self.names)
         return self.simulator.reset()
@@ -145,7 +150,7 @@ def _simulator(config: RunConfig, world: World, policies: list[Policy], scenario
 
 
 def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
-                  reuse_world: bool = False) -> Episode:
+                  reuse_world: bool = False, seed_globals: bool = True) -> Episode:
     """Assemble the run ``config`` describes.
 
     Args:
@@ -155,6 +160,10 @@ def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
         reuse_world: take the compiled world from the process-wide cache (one live episode per
             arena and robots at a time; for loops over many episodes), instead of compiling a
             private one.
+        seed_globals: where a plug-in policy takes part, seed ``random``, ``numpy.random``
+            and ``torch`` from the scenario's seed before its factory runs (and at every
+            :meth:`Episode.reset`), so a plug-in drawing from them gives the same results on
+            every run and worker count; the environments pass False.
 
     Raises:
         ConfigError, ScenarioError, RobotContractError, CheckpointError: the config cannot run
@@ -181,9 +190,9 @@ def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
                       dt=config.dt, physics_timestep=config.physics_timestep,
                       goal_radius=scenario.goal_radius)
     policies = make_policies(names, scenario, robots, checkpoint=config.checkpoint,
-                             options=config.options, dt=config.dt)
+                             options=config.options, dt=config.dt, seed_globals=seed_globals)
     sim = _simulator(config, world, policies, scenario, names)
-    return Episode(config, scenario, robots, names, world, policies, sim)
+    return Episode(config, scenario, robots, names, world, policies, sim, seed_globals)
 
 
 def run_episode(config: RunConfig, *, scenario: Scenario | None = None) -> Trajectory:

@@ -112,6 +112,17 @@ def raised_in_user_code(exc: BaseException) -> tuple[str, int] | None:
                             for f in traceback.extract_tb(exc.__traceback__)])
 
 
+def in_context(exc: BaseException, where: str) -> BaseException:
+    """``exc`` marked as raised while doing ``where`` (a sweep's cell), its type and traceback
+    kept (an exception of a plug-in's own stays "error in your code"); the CLI's one line
+    names ``where`` after its label. Returns ``exc``."""
+    try:
+        exc.scn_context = where  # type: ignore[attr-defined]
+    except AttributeError:  # (an exception type with __slots__)
+        pass
+    return exc
+
+
 def prefixed(exc: ScnError, where: str) -> ScnError:
     """``exc`` again, of its type where it can be, with ``where: `` before its message."""
     try:

@@ -69,7 +69,10 @@ def register(spec: PolicySpec, *, replace: bool = False) -> PolicySpec:
     """Add a policy under ``spec.name`` (this process only); returns the spec."""
     if not isinstance(spec, PolicySpec):
         raise ConfigError(f"register() needs a PolicySpec, got {type(spec).__name__}")
-    if not replace and (spec.name in BUILTINS or spec.name in _REGISTERED):
+    if spec.name in BUILTINS:  # (replace=True made every "sf" crowd the user's planner)
+        raise ConfigError(f"{spec.name!r} is a built-in policy and cannot be replaced; register"
+                          " yours under another name")
+    if not replace and spec.name in _REGISTERED:
         raise ConfigError(f"a policy named {spec.name!r} exists already (register(spec, "
                           "replace=True) replaces a registered one)")
     _REGISTERED[spec.name] = spec
@@ -119,7 +122,7 @@ def _import_attribute(path: str) -> Any:
         if not _where(exc):
             raise
         raise ConfigError(f"policy plug-in {path!r}: {_first_line(exc)}") from None
-    except Exception as exc:  # the user's module: any error is theirs, reported in one line
+    except (Exception, SystemExit) as exc:  # the user's module: any error is theirs, one line
         hint = ""
         if isinstance(exc, ModuleNotFoundError) and exc.name and (
                 module_name == exc.name or module_name.startswith(exc.name + ".")):
@@ -177,7 +180,7 @@ def policy_spec(name: str) -> PolicySpec:
                               f" {', '.join(policy_names())}, or give package.module:factory")
         try:
             obj = ep.load()
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:
             raise ConfigError(f"cannot load policy plug-in {key!r} ({ep.value}):"
                               f" {type(exc).__name__}: {_first_line(exc)}") from None
         spec = _spec_from_object(key, obj, f"{key!r} ({ep.value})")
@@ -259,7 +262,7 @@ def _build(spec: PolicySpec, scenario: Scenario, agents: np.ndarray,
         if not _where(exc):
             raise
         raise ConfigError(f"policy {spec.name!r}: {_first_line(exc)}") from None
-    except Exception as exc:  # a plug-in's own failure, in one line
+    except (Exception, SystemExit) as exc:  # a plug-in's own failure (sys.exit too), one line
         raise ConfigError(f"policy {spec.name!r} failed to build: {type(exc).__name__}:"
                           f" {_first_line(exc)}{_where(exc)}") from None
     if isinstance(policy, type):
@@ -289,6 +292,24 @@ def _build(spec: PolicySpec, scenario: Scenario, agents: np.ndarray,
     return policy
 
 
+def seed_global_random(seed: int) -> None:
+    """Seed the process-wide generators a plug-in may draw from (``random``, ``numpy.random``
+    and, where a plug-in has imported it, ``torch``) from a scenario's seed.
+
+    A study runs many scenarios in each worker process: unseeded, a plug-in's global draws
+    carried from one scenario into the next, so its results changed with ``--workers`` and
+    between two same-seed runs.
+    """
+    import random
+
+    state = np.random.SeedSequence(int(seed)).generate_state(2)
+    random.seed(int(seed))
+    np.random.seed(int(state[0]))
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(int(state[0]) << 32 | int(state[1]))
+
+
 def make_policies(
     names: Sequence[str],
     scenario: Scenario,
@@ -297,6 +318,7 @@ def make_policies(
     checkpoint: str | Path | None = None,
     options: Mapping[str, Mapping[str, Any]] | None = None,
     dt: float | None = None,
+    seed_globals: bool = False,
 ) -> list[Policy]:
     """One policy object per agent (agents of a ``shared_instance`` policy share one).
 
@@ -307,6 +329,9 @@ def make_policies(
         checkpoint: model checkpoint for policies that need one (None: the shipped one).
         options: policy name -> the options of its factory.
         dt: control step [s] (default the project's DT), given to every factory as ``dt``.
+        seed_globals: where a policy is not a built-in, call :func:`seed_global_random` with
+            the scenario's seed before the factories run (``run`` and the study do; the
+            environments leave a learner's global generators alone).
 
     Raises:
         ConfigError: an unknown or broken policy, or bad options.
@@ -315,6 +340,8 @@ def make_policies(
 
     options = options or {}
     specs = [policy_spec(n) for n in names]
+    if seed_globals and any(spec is not BUILTINS.get(spec.name) for spec in specs):
+        seed_global_random(scenario.seed)
     out: list[Policy | None] = [None] * len(names)
     shared: dict[str, Policy] = {}
     for i, (name, spec) in enumerate(zip(names, specs, strict=True)):

@@ -18,6 +18,7 @@ one that keeps the last message, so a failed run reports it in its one error lin
 from __future__ import annotations
 
 import collections
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -73,7 +74,21 @@ def warning_text(d: mujoco.MjData) -> str:
     """The warnings of ``d`` and MuJoCo's last message, for one error line."""
     names = ", ".join(warning_names(d)) or "non-finite state"
     msg = last_warning_message()
-    return f"{names} ({msg})" if msg else names
+    return f"{names} ({name_dofs(d, msg)})" if msg else names
+
+
+def name_dofs(d: mujoco.MjData, msg: str) -> str:
+    """MuJoCo's message with the joint of the DOF it names (``DOF 2`` -> ``DOF 2 (joint
+    agent0/yaw)``): a user reads joint names, not indices."""
+    def named(match: re.Match) -> str:
+        dof = int(match.group(1))
+        model = d.model
+        if not 0 <= dof < model.nv:
+            return match.group(0)
+        name = model.joint(int(model.dof_jntid[dof])).name
+        return f"{match.group(0)} (joint {name})" if name else match.group(0)
+
+    return re.sub(r"\bDOF (\d+)", named, msg)
 
 
 def arrived_within(positions: np.ndarray, goals: np.ndarray, radius: float | np.ndarray

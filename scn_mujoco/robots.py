@@ -31,6 +31,7 @@ import dataclasses
 import functools
 import hashlib
 import os
+import re
 import stat
 from importlib import resources
 from pathlib import Path
@@ -42,7 +43,7 @@ from lxml import etree
 
 from scn_mujoco.constants import PHYSICS_TIMESTEP
 from scn_mujoco.errors import RobotContractError
-from scn_mujoco.recorder import last_warning_message, warning_names
+from scn_mujoco.recorder import last_warning_message, name_dofs, warning_names
 
 ROBOTS: dict[str, str] = {"disc": "disc.xml", "square": "square.xml"}
 
@@ -349,11 +350,26 @@ def _check_numbers(root: mjcf.RootElement, where: str) -> None:
                     raise RobotContractError(f"{where}: <{element.tag}> {name} has {key} NaN")
 
 
-def _axis(joint: mjcf.Element) -> np.ndarray:
-    axis = joint.axis if joint.axis is not None else np.array([0.0, 0.0, 1.0])
-    axis = np.asarray(axis, dtype=float)
-    with np.errstate(over="ignore", invalid="ignore"):  # an axis of 1e400 reads as inf
-        return axis / max(np.linalg.norm(axis), 1e-12)
+#: Largest off-axis component of a planar joint's (unit) axis: the contract's axes are the
+#: world's x, y and z, and a slide 2 degrees off x drives the robot 2 degrees off its command.
+AXIS_TOLERANCE = 1e-6
+#: The collision bit of the arena's walls and the shipped robots (MuJoCo's default contype and
+#: conaffinity): every collision geom of a robot has it in both.
+COLLISION_BIT = 1
+
+_SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
+_HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
+_JOINT_TYPES = {int(t): name[6:].lower() for name, t in mujoco.mjtJoint.__members__.items()}
+
+
+def _planar_role(jtype: int, axis: np.ndarray) -> str | None:
+    """"x", "y" or "z" for a slide along +x, a slide along +y or a hinge about +z (as compiled:
+    the axis is a unit vector), "-x", "-y", "-z" for the reversed ones, else None."""
+    for k, label in enumerate("xyz"):
+        off = np.delete(axis, k)
+        if (jtype == (_HINGE if k == 2 else _SLIDE)) and float(np.abs(off).max()) < AXIS_TOLERANCE:
+            return label if axis[k] > 0 else f"-{label}"
+    return None
 
 
 def load_robot(name_or_path: str | Path, *, dry_run: bool = True) -> RobotSpec:
@@ -385,6 +401,10 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
         root = drop_world_settings(mjcf.from_path(str(path)))
     except Exception as exc:  # lxml / mjcf schema errors of many types
         reason = str(exc) or type(exc).__name__
+        unknown = re.search(r"error while parsing element <([^>]+)>: '([^']+)'", reason)
+        if unknown and unknown.group(1) == unknown.group(2):  # a KeyError of dm_control's schema
+            reason += (f" (dm_control.mjcf, which composes the world, does not know"
+                       f" <{unknown.group(1)}>: write the file without it)")
         raise RobotContractError(f"robot file {path} is not valid MJCF: {reason}") from None
     where = f"robot file {path}"
     _check_numbers(root, where)
@@ -397,40 +417,15 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     base = bodies[0]
     if base.name is None:
         raise RobotContractError(f"{where}: the base body needs a name")
-    slide_x = slide_y = hinge = None
-    joints = list(base.get_children("joint"))
-    for joint in joints:
-        jtype = joint.type or "hinge"
-        axis = _axis(joint)
-        if jtype == "slide" and abs(axis[0]) > 0.999:
-            slide_x = joint
-        elif jtype == "slide" and abs(axis[1]) > 0.999:
-            slide_y = joint
-        elif jtype == "hinge" and abs(axis[2]) > 0.999:
-            hinge = joint
     if base.get_children("freejoint"):
         raise RobotContractError(f"{where}: the base must use planar joints, not a freejoint")
-    missing = [
-        label
-        for label, j in (("slide joint along x", slide_x), ("slide joint along y", slide_y),
-                         ("hinge joint about z", hinge))
-        if j is None
-    ]
-    if missing:
-        found = ", ".join(f"{j.name or '(unnamed)'}: {j.type or 'hinge'} along "
-                          f"({', '.join(f'{a:.3g}' for a in _axis(j))})" for j in joints)
-        raise RobotContractError(f"{where}: base body {base.name!r} has no {', no '.join(missing)}"
-                                 f" (its joints: {found or 'none'})")
-    for j in (slide_x, slide_y, hinge):
-        if j.name is None:
-            raise RobotContractError(f"{where}: planar joints need names")
-    if joints.index(hinge) < max(joints.index(slide_x), joints.index(slide_y)):
-        # MuJoCo composes a body's joints in order: a slide after the hinge slides along the
-        # turned heading, not along world x or y.
+    loose = root.worldbody.get_children("geom")
+    if loose:  # (attached once per agent, each copy a fixed obstacle nothing counts)
+        names = ", ".join(repr(g.name) if g.name else "(unnamed)" for g in loose)
         raise RobotContractError(
-            f"{where}: the hinge {hinge.name!r} must come after both slides in base body "
-            f"{base.name!r} (a slide after the hinge moves along the robot's heading, not the "
-            "world's x or y)")
+            f"{where}: <worldbody> holds geom(s) {names} outside the base body; a robot's geoms"
+            " belong in its base body (or bodies under it): in <worldbody> each copy would stay"
+            " behind as a fixed obstacle in the arena")
     kinds: dict[str, str] = {}
     joint_names = [j.name for j in root.find_all("joint") if j.name]
     for act in root.actuator.all_children():
@@ -440,63 +435,141 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
             raise RobotContractError(
                 f"{where}: a <{act.tag}> actuator drives joint {jname!r}, which the model does"
                 f" not have (its joints: {', '.join(joint_names)})")
-        if jname in kinds and jname in (slide_x.name, slide_y.name, hinge.name):
-            # (the controllers would drive one and leave the other at ctrl 0, a brake)
-            raise RobotContractError(
-                f"{where}: joint {jname!r} is driven by two actuators (<{kinds[jname]}> and"
-                f" <{act.tag}>); the contract needs exactly one on each planar joint")
-        kinds[jname] = act.tag
-    missing_act = [j.name for j in (slide_x, slide_y) if j.name not in kinds]
-    if missing_act:
-        raise RobotContractError(
-            f"{where}: no <actuator> drives joint(s) {', '.join(missing_act)}; the contract needs"
-            " actuators (motor, velocity or position) on both slides"
-        )
-    kind = kinds[slide_x.name]
-    if kinds[slide_y.name] != kind or kind not in (
-        ACTUATOR_MOTOR, ACTUATOR_VELOCITY, ACTUATOR_POSITION
-    ):
-        raise RobotContractError(
-            f"{where}: slide actuators must both be motor, velocity or position, got"
-            f" {kinds[slide_x.name]} and {kinds[slide_y.name]}"
-        )
+        kinds.setdefault(jname, act.tag)
     xml, assets = root.to_xml_string(), root.get_assets()
     try:
         model = mujoco.MjModel.from_xml_string(xml, assets)
     except Exception as exc:
         raise RobotContractError(f"{where}: does not compile: {exc}") from None
+    body_id = model.body(base.name).id
+    # The planar joints as MuJoCo compiled them: types and axes from <default> classes count.
+    first = int(model.body_jntadr[body_id])
+    base_joints = range(first, first + int(model.body_jntnum[body_id]))
+    roles: dict[str, int] = {}
+    others: list[int] = []
+    for j in base_joints:
+        role = _planar_role(int(model.jnt_type[j]), model.jnt_axis[j])
+        if role is None or role.startswith("-") or role in roles:
+            others.append(j)
+        else:
+            roles[role] = j
+
+    def described(j: int) -> str:
+        axis = ", ".join(f"{a:.3g}" for a in model.jnt_axis[j] + 0.0)
+        return (f"{model.joint(j).name or '(unnamed)'}: {_JOINT_TYPES[int(model.jnt_type[j])]}"
+                f" along ({axis})")
+
+    missing = [label for label, role in (("slide joint along x", "x"),
+                                         ("slide joint along y", "y"),
+                                         ("hinge joint about z", "z")) if role not in roles]
+    if missing:
+        found = ", ".join(described(j) for j in base_joints)
+        reversed_ = [described(j) for j in others
+                     if (_planar_role(int(model.jnt_type[j]), model.jnt_axis[j]) or "")[:1] == "-"]
+        hint = (f"; reversed axes are not supported ({', '.join(reversed_)}): use axis=\"1 0 0\","
+                " \"0 1 0\" and \"0 0 1\"" if reversed_ else "")
+        tilted = [f"{model.joint(j).name or '(unnamed)'} is"
+                  f" {np.degrees(np.arccos(min(1.0, abs(float(model.jnt_axis[j, k]))))):.2g}"
+                  f" degrees off {'xyz'[k]}" for j in others for k in range(3)
+                  if int(model.jnt_type[j]) == (_HINGE if k == 2 else _SLIDE)
+                  and abs(float(model.jnt_axis[j, k])) > np.cos(np.radians(10.0))]
+        hint += (f"; {', '.join(tilted)}: the contract's axes are exactly the world's x, y and z"
+                 if tilted else "")
+        raise RobotContractError(f"{where}: base body {base.name!r} has no {', no '.join(missing)}"
+                                 f" (its joints: {found or 'none'}){hint}")
+    if others:  # (a z slide let the robot fall through the floor; a ball joint tips it over)
+        raise RobotContractError(
+            f"{where}: base body {base.name!r} has joint(s) besides the planar three:"
+            f" {', '.join(described(j) for j in others)}; the base moves only along x, y and"
+            " about z (joints of bodies under the base are fine)")
+    slide_x, slide_y, hinge = (model.joint(roles[r]).name for r in "xyz")
+    if not (slide_x and slide_y and hinge):
+        raise RobotContractError(f"{where}: planar joints need names")
+    if roles["z"] < max(roles["x"], roles["y"]):
+        # MuJoCo composes a body's joints in order: a slide after the hinge slides along the
+        # turned heading, not along world x or y.
+        raise RobotContractError(
+            f"{where}: the hinge {hinge!r} must come after both slides in base body "
+            f"{base.name!r} (a slide after the hinge moves along the robot's heading, not the "
+            "world's x or y)")
+    planar = (slide_x, slide_y, hinge)
+    for jname in planar:
+        tags = [act.tag for act in root.actuator.all_children()
+                if (act.joint.name if isinstance(act.joint, mjcf.Element) else act.joint) == jname]
+        if len(tags) > 1:  # (the controllers would drive one and leave the other at ctrl 0)
+            raise RobotContractError(
+                f"{where}: joint {jname!r} is driven by {len(tags)} actuators"
+                f" ({' and '.join(f'<{t}>' for t in tags)}); the contract needs exactly one on"
+                " each planar joint")
+    missing_act = [j for j in (slide_x, slide_y) if j not in kinds]
+    if missing_act:
+        raise RobotContractError(
+            f"{where}: no <actuator> drives joint(s) {', '.join(missing_act)}; the contract needs"
+            " actuators (motor, velocity or position) on both slides"
+        )
+    kind = kinds[slide_x]
+    if kinds[slide_y] != kind or kind not in (
+        ACTUATOR_MOTOR, ACTUATOR_VELOCITY, ACTUATOR_POSITION
+    ):
+        raise RobotContractError(
+            f"{where}: slide actuators must both be motor, velocity or position, got"
+            f" {kinds[slide_x]} and {kinds[slide_y]}"
+        )
+    if hinge in kinds and kinds[hinge] != kind:
+        # (the controllers write one kind's commands: a motor's torque sent to a velocity
+        # actuator on the hinge made the physics unstable within a second)
+        raise RobotContractError(
+            f"{where}: the hinge {hinge!r} is driven by a <{kinds[hinge]}> actuator and the slides"
+            f" by <{kind}>; a hinge actuator must be of the slides' kind (or left out)")
     digest = hashlib.sha256(xml.encode())
     for name in sorted(assets):
         digest.update(name.encode() + b"\0" + assets[name])
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    body_id = model.body(base.name).id
     if abs(abs(float(model.body_quat[body_id, 0])) - 1.0) > 1e-9:
         # its joint axes are in its own frame: a turned base slides off world x and y
         raise RobotContractError(
             f"{where}: base body {base.name!r} is rotated (quat "
             f"{np.round(model.body_quat[body_id], 4).tolist()}); its slide axes would point off "
             "the world's x and y: leave the base unrotated and rotate its geoms instead")
-    limited = [j.name for j in (slide_x, slide_y, hinge)
-               if model.jnt_limited[model.joint(j.name).id]]
+    limited = [j for j in planar if model.jnt_limited[model.joint(j).id]]
     if limited:  # (a slide range stops the robot short of its goal, and passes the dry run)
         raise RobotContractError(
             f"{where}: planar joint(s) {', '.join(map(repr, limited))} have a range (limited);"
             " the robot must move freely over the floor: remove range= or set limited=\"false\"")
+    shifted = [j for j in planar if model.qpos0[model.jnt_qposadr[model.joint(j).id]] != 0.0]
+    if shifted:  # (the robots are placed by their joints' positions from the base's own)
+        raise RobotContractError(
+            f"{where}: planar joint(s) {', '.join(map(repr, shifted))} have a non-zero ref; the"
+            " base's pos is where the joints read 0 (agents are placed by it): remove ref=")
+    sprung = [j for j in planar if model.jnt_stiffness[model.joint(j).id] != 0.0]
+    if sprung:  # (a slide spring pulls every copy towards the world's origin)
+        raise RobotContractError(
+            f"{where}: planar joint(s) {', '.join(map(repr, sprung))} have a stiffness; a spring"
+            " on the base pulls the robot towards the arena's centre: remove stiffness=")
     collide = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     geoms = np.flatnonzero(collide & (model.geom_bodyid != 0))
     if geoms.size == 0:
         raise RobotContractError(f"{where}: no collision geom (non-zero contype/conaffinity)")
+    for g in geoms:  # (contype 1 / conaffinity 0 passed through other robots; 2 / 2 the walls)
+        contype, conaffinity = int(model.geom_contype[g]), int(model.geom_conaffinity[g])
+        if not contype & conaffinity & COLLISION_BIT:
+            name = model.geom(int(g)).name
+            raise RobotContractError(
+                f"{where}: geom {name or f'#{int(g)}'} has contype {contype} and conaffinity"
+                f" {conaffinity}; a collision geom must have bit {COLLISION_BIT} in both (the"
+                " arena's walls and other robots collide on it) or contype=conaffinity=0 (drawn"
+                " only), else robots pass through it or it through the walls")
     centre = data.xpos[body_id, :2]
-    planar = [_planar_reach(model, data, int(g), centre) for g in geoms]
+    reach = [_planar_reach(model, data, int(g), centre) for g in geoms]
     spec = RobotSpec(
         name=str(name_or_path) if str(name_or_path) in ROBOTS else path.stem,
         path=path,
         base=base.name,
-        joints=(slide_x.name, slide_y.name, hinge.name),
+        joints=(slide_x, slide_y, hinge),
         actuator_kind=kind,
         mass=float(model.body_subtreemass[body_id]),
-        footprint_radius=float(max(planar)),
+        footprint_radius=float(max(reach)),
         footprint_geoms=tuple(model.geom(int(g)).name for g in geoms),
         digest=digest.hexdigest(),
     )
@@ -597,7 +670,7 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
             if not np.all(np.isfinite(state)) or warned:
                 what = ", ".join(warned) if warned else "a non-finite state"
                 message = last_warning_message()
-                what += f" ({message})" if message else ""
+                what += f" ({name_dofs(data, message)})" if message else ""
                 raise RobotContractError(
                     f"{where}: fails the dry run: pushing it along {axis} gave {what} after"
                     f" {t:.2f} s (unstable physics: check gear, kv/kp, damping, masses)")

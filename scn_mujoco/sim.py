@@ -442,7 +442,7 @@ def checked_command(who: str, cmd: Command, agents: np.ndarray) -> np.ndarray:
     what, width = ("PlanarVelocity", 3) if velocity else ("PlanarForce", 2)
     try:
         arr = np.asarray(raw)
-        if arr.dtype.kind not in "biuf":  # (strings would convert: "1" -> 1.0)
+        if arr.dtype.kind not in "iuf":  # (strings would convert, "1" -> 1.0; True -> 1 m/s)
             raise TypeError
         arr = arr.astype(float, copy=False)
     except (TypeError, ValueError):

@@ -58,7 +58,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from scn_mujoco.errors import ConfigError, ScnError, prefixed
+from scn_mujoco.errors import ConfigError, ScnError, in_context, prefixed
 from scn_mujoco.io import read_json
 
 SWEEP_FORMAT = "scn-mujoco-sweep"
@@ -205,6 +205,11 @@ def _check_arg(parser: argparse.ArgumentParser, key: str, argv: list[str]) -> No
         parser.error = original  # type: ignore[method-assign]
 
 
+def _shown(value: Any) -> str:
+    """A cell's value as the suite gives it (``planner=nosuch:make``, not its folder's slug)."""
+    return _arg_text("", value) if not isinstance(value, bool) else str(value).lower()
+
+
 def _slug(value: Any) -> str:
     text = _arg_text("", value) if not isinstance(value, bool) else str(value).lower()
     return re.sub(r"[^A-Za-z0-9.,+-]+", "-", text).strip("-") or "x"
@@ -245,12 +250,15 @@ def _dataset(i: int, entry: Any) -> DatasetEntry:
                           f"{', '.join(ARENAS)}")
     if "robot" in entry:  # the contract and the fit, before --dry-run says the suite is fine
         from scn_mujoco.arenas import make_arena
+        from scn_mujoco.batch import check_batch_robot
         from scn_mujoco.errors import RobotContractError
         from scn_mujoco.robots import check_fits, load_robot
         from scn_mujoco.scenarios import MIN_SEPARATION
 
         try:
-            check_fits(load_robot(entry["robot"]), make_arena(entry["arena"]), MIN_SEPARATION)
+            robot = load_robot(entry["robot"])
+            check_fits(robot, make_arena(entry["arena"]), MIN_SEPARATION)
+            check_batch_robot(robot)
         except (RobotContractError, ConfigError) as exc:
             raise ConfigError(f"{where}.robot: {exc}") from None
     return DatasetEntry(**entry)
@@ -371,7 +379,7 @@ def _check_cells(cells: Sequence[Cell], parser: argparse.ArgumentParser) -> None
         try:
             config_from_args(cell_args(cell, Path("x"), parser=parser))
         except ScnError as exc:  # (a robot file that is not there, say)
-            keys = ", ".join(f"{k}={_slug(v)}" for k, v in cell.values.items())
+            keys = ", ".join(f"{k}={_shown(v)}" for k, v in cell.values.items())
             raise prefixed(exc, f"cell {cell.name} ({keys})") from None
 
 
@@ -529,7 +537,6 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
     Raises:
         ConfigError: ``out`` holds something else. ScnError: from a dataset or a cell.
     """
-    from scn_mujoco.training.generate import DatasetSpec, generate_dataset
 
     out = Path(out)
     index = _load_index(out, suite)
@@ -551,10 +558,48 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
             except ScnError as exc:
                 raise prefixed(exc, f"cell {cell.name}") from None
     check_datasets(suite, out, workers)
+    made = _missing_folders(out / CELLS_DIR)
     out.mkdir(parents=True, exist_ok=True)
     index_path = out / INDEX_NAME
-    if not index_path.exists():  # an existing index changes only when a dataset or cell lands
+    new_index = not index_path.exists()
+    if new_index:  # an existing index changes only when a dataset or cell lands
         _write_json(index_path, index)
+    try:
+        return _run_landing(suite, out, index, index_path, finished, extra, parser,
+                            dataset_backend, workers, progress, say)
+    except BaseException:
+        if new_index and not index["datasets"] and not index["cells"]:
+            # Nothing landed: a new sweep that fails leaves nothing behind (its cells' own
+            # studies removed themselves), as a new study does; a dataset's .partial keeps the
+            # index, which a rerun resumes through.
+            with contextlib.suppress(OSError):
+                (out / CELLS_DIR).rmdir()
+            with contextlib.suppress(OSError):
+                if [p.name for p in out.iterdir()] == [INDEX_NAME]:
+                    index_path.unlink()
+            for folder in made:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only folders this run made, and only when empty
+        raise
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first."""
+    missing = []
+    for f in (folder, *folder.parents):
+        if f.exists():
+            break
+        missing.append(f)
+    return missing
+
+
+def _run_landing(suite: Suite, out: Path, index: dict[str, Any], index_path: Path,
+                 finished: set[str], extra: list[str], parser: argparse.ArgumentParser,
+                 dataset_backend: Any, workers: int | None, progress: bool,
+                 say: Callable[[str], None]) -> dict[str, Any]:
+    """:func:`run_sweep` once every check passed: the datasets, then the cells to run."""
+    from scn_mujoco.training.generate import DatasetSpec, generate_dataset
+
     for entry in suite.datasets:
         target = out / entry.out
         spec = DatasetSpec(entry.arena, entry.agents, entry.experiments, entry.seed, entry.robot)
@@ -571,8 +616,12 @@ def run_sweep(suite: Suite, out: str | Path, *, backend_argv: Sequence[str] = ()
         folder = out / CELLS_DIR / cell.name
         args = cell_args(cell, folder, extra, parser=parser)
         t0 = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):  # evaluate's own summary lines
-            args.func(args)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # evaluate's own summary lines
+                args.func(args)
+        except Exception as exc:  # (a plug-in's own error keeps its type: "error in your code")
+            in_context(exc, f"cell {cell.name}")
+            raise
         report = read_json(folder / "report.json")
         index["cells"][cell.name] = {
             "index": cell.index, "folder": str(folder.relative_to(out)), "values": cell.values,

@@ -151,12 +151,16 @@ class World:
             robot = spec.mjcf_model()
             robot.model = f"agent{i}"
             colour = self.colours[i]
-            for geom in robot.find_all("geom"):
+            geoms = robot.find_all("geom")
+            visual = [(g.contype == 0 and g.conaffinity == 0) or (
+                g.dclass is not None and g.dclass.dclass == "visual") for g in geoms]
+            # The agent's colour goes on its light or uncoloured visual geoms; a robot drawn by
+            # its collision geoms alone (no visual geom) gets it on those its file left
+            # uncoloured (a colour it gives is kept).
+            for geom, shown in zip(geoms, visual, strict=True):
                 rgba = geom.rgba
-                visual = (geom.contype == 0 and geom.conaffinity == 0) or (
-                    geom.dclass is not None and geom.dclass.dclass == "visual"
-                )
-                if visual and (rgba is None or float(np.mean(rgba[:3])) > 0.3):
+                if (shown and (rgba is None or float(np.mean(rgba[:3])) > 0.3)
+                        or not any(visual) and rgba is None and geom.material is None):
                     geom.rgba = colour
             # Frames sit at the origin; the slide joints' reference positions place each robot
             # at its start (see ``place``), so one compiled world serves every scenario.

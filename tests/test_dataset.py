@@ -388,6 +388,20 @@ def test_cli_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture):
     err = capsys.readouterr().err
     assert "--explore" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.h5").exists()
+    # a position-actuated robot (run drives it, the batch runner cannot) is refused before
+    # anything is written: it left a .partial that --resume could not finish either
+    robot = tmp_path / "pos.xml"
+    robot.write_text(
+        '<mujoco><worldbody><body name="b" pos="0 0 0.1"><joint name="x" type="slide"'
+        ' axis="1 0 0"/><joint name="y" type="slide" axis="0 1 0"/><joint name="z"'
+        ' type="hinge" axis="0 0 1"/><geom size="0.2" mass="10"/></body></worldbody><actuator>'
+        '<position joint="x" kp="2000" kv="200"/><position joint="y" kp="2000" kv="200"/>'
+        "</actuator></mujoco>")
+    assert main(["dataset", "generate", "--arena", "atrium", "--agents", "2", "--experiments",
+                 "2", "--robot", str(robot), "--out", str(tmp_path / "d" / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("scn-mujoco: error: --robot: robot pos (") and "position" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "d").exists()
 
 
 _CRASH = """

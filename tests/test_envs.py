@@ -153,6 +153,55 @@ def test_same_seed_same_observations() -> None:
     assert not np.allclose(a[0]["others_position"], c[0]["others_position"])
 
 
+ARM_ROBOT = """<mujoco model="armbot"><worldbody><body name="base" pos="0 0 0.15">
+  <joint name="bx" type="slide" axis="1 0 0"/><joint name="by" type="slide" axis="0 1 0"/>
+  <joint name="bz" type="hinge" axis="0 0 1"/>
+  <geom name="chassis" type="cylinder" size="0.22 0.12" mass="25"/>
+  <body name="link1" pos="0 0 0.15"><joint name="shoulder" type="hinge" axis="0 1 0" damping="1"/>
+    <geom type="capsule" fromto="0 0 0 0 0 0.4" size="0.04" mass="2" contype="0" conaffinity="0"/>
+    <body name="link2" pos="0 0 0.4"><joint name="elbow" type="hinge" axis="0 1 0" damping="1"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="1" contype="0"
+            conaffinity="0"/></body></body></body></worldbody>
+<actuator><motor joint="bx" ctrlrange="-2000 2000"/><motor joint="by" ctrlrange="-2000 2000"/>
+  <motor joint="bz" ctrlrange="-200 200"/><position joint="shoulder" kp="200"/>
+  <position joint="elbow" kp="100"/></actuator></mujoco>"""
+
+
+def test_a_reset_episode_does_not_depend_on_the_episode_before(tmp_path: Path) -> None:
+    """With an arm on the base, the heading's inertia depends on the arm's pose: the motor
+    feedback read it from the state the last episode left (rewards differed in the 10th digit
+    after reset(seed=123), and gymnasium's check_env failed)."""
+    robot = tmp_path / "arm.xml"
+    robot.write_text(ARM_ROBOT)
+    env = CrowdNavEnv(robot=str(robot), n_agents=3, max_steps=30)
+    results = []
+    for before in (1, 2):
+        env.reset(seed=before)
+        for _ in range(10):
+            env.step(np.array([-1.0, 1.0], dtype=np.float32))
+        env.reset(seed=123)
+        obs, reward, *_ = env.step(np.array([0.3, 0.8], dtype=np.float32))
+        results.append((reward, obs["position"].tobytes(), obs["velocity"].tobytes()))
+    assert results[0] == results[1]
+
+
+def test_a_studys_scenario_replays_in_the_env_and_the_learner_is_named_so() -> None:
+    """Studies and ``run --seed`` use 63-bit scenario seeds (the env took at most 2**31 - 1),
+    and the agent the actions drive was recorded as ``straight``."""
+    from scn_mujoco.episode import make_scenario
+
+    seed = 8789938331783242616
+    env = CrowdNavEnv(n_agents=3, max_steps=4)
+    _, info = env.reset(options={"scenario_seed": seed})
+    assert info["scenario_seed"] == seed
+    expected = make_scenario(env.episode.config.replace(seed=seed))
+    assert np.array_equal(env.episode.scenario.starts, expected.starts)
+    env.step(np.zeros(2, np.float32))
+    assert env.episode.trajectory().policies[0] == "learner"
+    with pytest.raises(ConfigError, match=r"scenario_seed'\] must be an integer in \[0, 2\*\*63\)"):
+        env.reset(options={"scenario_seed": 2**63})
+
+
 def test_reset_reuses_the_world_and_changes_the_scenario() -> None:
     env = CrowdNavEnv(n_agents=2, max_steps=5)
     env.reset(seed=0)
@@ -240,6 +289,9 @@ def test_bad_input_is_one_config_error() -> None:
         env.step(np.array([np.nan, 0.0]))
     with pytest.raises(ConfigError, match="2 finite numbers"):
         env.step("up")
+    for outside in (np.array([[0.1, 0.2]]), np.array([True, False])):  # (both were taken)
+        with pytest.raises(ConfigError, match="2 finite numbers"):
+            env.step(outside)
     par = parallel_env(arena="atrium", n_agents=3, max_steps=5)
     zero = np.zeros(par.action_space("agent_0").shape, np.float32)
     with pytest.raises(ConfigError, match="before reset"):

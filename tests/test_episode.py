@@ -21,6 +21,9 @@ def test_config_defaults_replace_and_validation() -> None:
     assert demo_config(2).agent_policies == ("scn", "sf", "sf", "sf")
     assert dataclasses.replace(cfg, n_agents=2).agent_policies == ("sf", "sf")
     assert RunConfig(n_agents=2, policies="scn, sf").policies == ("scn", "sf")
+    # the agent count follows the listed policies (or robots), as ``run --agents`` does
+    assert RunConfig(policies=("straight", "sf", "sf")).n_agents == 3
+    assert RunConfig(robots=("disc", "square")).n_agents == 2 and RunConfig().n_agents == 4
     for bad in ({"n_agents": 0}, {"arrival": "hover"}, {"policies": ("sf", "sf")},
                 {"max_steps": 0}, {"goal_radius": -1.0}, {"seed": -3}):
         with pytest.raises(ConfigError):
@@ -181,6 +184,7 @@ class _Returns:
     (PlanarVelocity(np.full((1, 3), np.nan)), "NaN or infinite values for agents \\[0\\]"),
     (PlanarVelocity(np.array([["a", "b", "c"]])), "not numbers"),
     (PlanarVelocity(np.array([["1", "2", "3"]])), "not numbers"),  # (they would convert)
+    (PlanarVelocity(np.array([[True, False, False]])), "not numbers"),  # (True was 1 m/s)
     (PlanarForce(np.zeros((1, 3))), r"PlanarForce of shape \(1, 3\)"),
     (PlanarForce(np.array([0.0, np.inf])), "NaN or infinite"),
 ])

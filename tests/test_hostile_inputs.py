@@ -1018,6 +1018,47 @@ def test_a_reader_that_leaves_early_stops_the_command_quietly(small_dataset: Pat
     assert proc.wait(timeout=120) == 141 and err == "", err
 
 
+def test_a_worker_that_dies_ends_the_pool_in_one_error_not_a_hang() -> None:
+    """multiprocessing.Pool replaced a dead worker and waited for its lost task forever (a
+    plug-in's os._exit or SIGKILL hung ``evaluate --workers 2``, and so would the
+    out-of-memory killer a dataset's worker)."""
+    from scn_mujoco.backend import BackendError, process_map
+
+    assert list(process_map(abs, [-1, -2, -3], 2)) == [1, 2, 3]
+    assert sorted(process_map(abs, [-1, -2, -3], 2, ordered=False)) == [1, 2, 3]
+    with pytest.raises(BackendError, match="a worker process died while running a task"):
+        list(process_map(os._exit, [3, 4], 2))
+
+
+def test_a_study_whose_plugin_kills_its_worker_ends_with_one_line(tmp_path: Path) -> None:
+    (tmp_path / "killplug.py").write_text(
+        "import os\n\n\nclass Kill:\n    name = 'kill'\n\n    def act(self, obs, agents):\n"
+        "        os._exit(7)\n\n\ndef make(scenario, agents, robots, options):\n"
+        "    return Kill()\n")
+    proc = cli(["evaluate", "--agents", "3", "--scenarios", "2", "--planner", "killplug:make",
+                "--workers", "2", "--max-steps", "10", "--quiet", "--out", "study"], tmp_path,
+               timeout=200)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "scn-mujoco: error: a worker process died while running a task (killed by a signal,"
+        " such as the out-of-memory killer's, or ended by os._exit); the tasks finished before"
+        " it are kept: run the command again to resume"], proc.stderr
+    assert not (tmp_path / "study").exists()  # (a new study with no result leaves nothing)
+
+
+def test_a_finished_run_keeps_its_outputs_when_stdout_is_closed(tmp_path: Path) -> None:
+    """``run ... | true``: the summary cannot be printed, but the simulation is done and its
+    files were in place; they were removed as a failed run's (three times out of three)."""
+    out = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-m", "scn_mujoco.cli", "run", "--agents", "2",
+                             "--max-steps", "5", "--out", str(out)], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and err == "", err
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.npz"]
+
+
 def test_internal_errors_are_one_line_with_a_debug_hint() -> None:
     from scn_mujoco.cli import describe_error
 

@@ -53,6 +53,10 @@ def not_a_policy(scenario, agents, robots, options):
 
 def explodes(scenario, agents, robots, options):
     raise RuntimeError("boom")
+
+
+def exits(scenario, agents, robots, options):
+    raise SystemExit(5)
 '''
 
 
@@ -61,6 +65,7 @@ def _write_plugin(root: Path) -> None:
     pkg.mkdir()
     (pkg / "__init__.py").write_text(PLUGIN)
     (root / "broken_plug.py").write_text("import numpy\nraise ImportError('missing thing')\n")
+    (root / "exiting_plug.py").write_text("import sys\nsys.exit(4)\n")
     dist = root / "holdplug-0.1.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: holdplug\nVersion: 0.1\n")
@@ -102,6 +107,9 @@ def _one_line_exit_2(proc, needle: str) -> None:
     ("holdplug:missing", "has no attribute 'missing'"),
     ("holdplug:not_a_policy", "returned a int, not a Policy"),
     ("holdplug:explodes", "failed to build: RuntimeError: boom"),
+    # sys.exit at import or in the factory: "error in your code" with exit 1, not refused set-up
+    ("holdplug:exits", "failed to build: SystemExit: 5"),
+    ("exiting_plug:make", "cannot import policy plug-in 'exiting_plug:make': SystemExit: 4"),
     ("holdplug:CALLS", "is a list, not a factory"),
     ("bad-hold", "cannot load policy plug-in 'bad-hold'"),
 ])
@@ -194,8 +202,12 @@ def test_register_a_policy_and_pass_options() -> None:
     assert seen == {"speed": 0.3, "dt": 0.2}
     speed = np.linalg.norm(traj.velocities[-1, 0])
     assert speed == pytest.approx(0.3, abs=0.03)
+    for replace in (False, True):  # (replace=True made every "sf" crowd this planner)
+        with pytest.raises(ConfigError, match="'sf' is a built-in policy and cannot be"):
+            register(PolicySpec("sf", make), replace=replace)
+    assert policy_spec("sf") is BUILTINS["sf"]
     with pytest.raises(ConfigError, match="exists already"):
-        register(PolicySpec("sf", make))
+        register(PolicySpec("slow-test", make))
     with pytest.raises(ConfigError, match="unknown option"):
         build_episode(RunConfig(n_agents=2, policies=("scn", "sf"),
                                 options={"scn": {"lambda": 0.2}}))
@@ -242,3 +254,39 @@ def test_study_records_plugin_source_and_refuses_edited_code(plugin_dir: Path, t
     del old["policy_sources"]
     (out / "config.json").write_text(json.dumps(old))
     assert prepare_out_dir(out, config_record(cfg, no_models)) is True
+
+
+def test_a_plugin_drawing_from_the_global_generators_gives_the_same_episode_every_time() -> None:
+    """A study runs many scenarios per worker: numpy's, Python's and torch's global draws
+    carried over from one scenario into the next (results changed with --workers). Building
+    a run with a plug-in seeds them from the scenario's seed; the environments do not."""
+    import random
+
+    import torch
+
+    class Noisy:
+        name = "noisy"
+
+        def __init__(self) -> None:
+            self.bias = torch.randn(2).numpy() * 0.1  # weights drawn when the factory runs
+
+        def act(self, obs, agents):
+            d = obs.goals[agents] - obs.positions[agents]
+            v = d / np.linalg.norm(d, axis=1, keepdims=True) + self.bias
+            v += np.random.normal(0.0, 0.3, v.shape) + random.gauss(0.0, 0.1)
+            return PlanarVelocity(np.c_[v, np.zeros(len(agents))])
+
+    register(PolicySpec("noisy-test", lambda s, a, r, o: Noisy()), replace=True)
+    cfg = RunConfig(policies=("noisy-test", "sf"), max_steps=12, seed=4)
+    first = build_episode(cfg).run()
+    np.random.normal(size=7), random.random(), torch.randn(3)  # another scenario's draws
+    again = build_episode(cfg).run()
+    assert first.positions.tobytes() == again.positions.tobytes()
+    other = build_episode(cfg.replace(seed=5)).run()
+    assert other.positions.shape != first.positions.shape or \
+        not np.array_equal(other.positions, first.positions)
+    np.random.seed(123)
+    expected = np.random.random()
+    np.random.seed(123)
+    build_episode(cfg, seed_globals=False)  # (the environments' way: the state is left alone)
+    assert np.random.random() == expected

@@ -58,7 +58,7 @@ BROKEN = {
     "two_actuators_on_a_slide": (  # (the first was left at ctrl 0, braking the robot)
         robot_xml(PLANAR + GEOM, actuators="<actuator><motor joint='jx'/><motor joint='jy'/>"
                                            "<velocity joint='jx' kv='60'/></actuator>"),
-        r"joint 'jx' is driven by two actuators \(<motor> and <velocity>\); the contract needs"
+        r"joint 'jx' is driven by 2 actuators \(<motor> and <velocity>\); the contract needs"
         r" exactly one on each planar joint",
     ),
     "limited_slide": (  # (it stopped 0.5 m from its start, and passed the dry run)
@@ -133,6 +133,50 @@ BROKEN = {
     "nan_number": (
         robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="NaN"')),
         r"<geom> foot has mass NaN",
+    ),
+    # Each of these loaded, then ran wrongly without a word (a new user's trial, round 2):
+    "reversed_slides": (  # placed at the mirror image of its start: on its goal
+        robot_xml(PLANAR.replace('axis="1 0 0"', 'axis="-1 0 0"') + GEOM),
+        r"no slide joint along x .*; reversed axes are not supported \(jx: slide along \(-1, 0,"
+        r" 0\)\)",
+    ),
+    "tilted_slide": (  # drove 2 degrees off every command
+        robot_xml(PLANAR.replace('axis="1 0 0"', 'axis="1 0.04 0"') + GEOM),
+        r"no slide joint along x .*; jx is 2\.3 degrees off x: the contract's axes are exactly",
+    ),
+    "slide_ref": (  # started 1 m off its start, outside the atrium's wall
+        robot_xml(PLANAR.replace('axis="1 0 0"', 'axis="1 0 0" ref="1"') + GEOM),
+        r"planar joint\(s\) 'jx' have a non-zero ref",
+    ),
+    "slide_spring": (  # pulled back towards the arena's centre once parked
+        robot_xml(PLANAR.replace('axis="0 1 0"', 'axis="0 1 0" stiffness="100"') + GEOM),
+        r"planar joint\(s\) 'jy' have a stiffness",
+    ),
+    "z_slide": (  # fell 176 m through the floor in 6 s
+        robot_xml(PLANAR + '\n      <joint name="jh" type="slide" axis="0 0 1"/>' + GEOM),
+        r"joint\(s\) besides the planar three: jh: slide along \(0, 0, 1\)",
+    ),
+    "geom_in_worldbody": (  # one fixed post per agent in the arena, its contacts not counted
+        robot_xml(PLANAR + GEOM, extra_bodies='<geom name="post" size="0.1" pos="2 0 0.5"/>'),
+        r"<worldbody> holds geom\(s\) 'post' outside the base body",
+    ),
+    "footprint_not_hit_by_robots": (  # two robots drove through each other
+        robot_xml(PLANAR + GEOM.replace("/>", ' contype="1" conaffinity="0"/>')),
+        r"geom foot has contype 1 and conaffinity 0; a collision geom must have bit 1 in both",
+    ),
+    "footprint_not_hit_by_walls": (  # drove through the atrium's wall
+        robot_xml(PLANAR + GEOM.replace("/>", ' contype="2" conaffinity="2"/>')),
+        r"geom foot has contype 2 and conaffinity 2",
+    ),
+    "hinge_actuator_of_another_kind": (  # a motor's torque sent to it: unstable within 1 s
+        robot_xml(PLANAR + GEOM, actuators="<actuator><motor joint='jx'/><motor joint='jy'/>"
+                                           "<velocity joint='jz' kv='20'/></actuator>"),
+        r"the hinge 'jz' is driven by a <velocity> actuator and the slides by <motor>",
+    ),
+    "frame_element": (  # MuJoCo compiles it, dm_control's schema does not know it
+        robot_xml(PLANAR + GEOM).replace('<body name="base"', '<frame><body name="base"')
+        .replace("</body>", "</body></frame>"),
+        r"does not know <frame>",
     ),
 }
 
@@ -252,6 +296,43 @@ def test_a_robots_world_settings_are_dropped_not_merged_into_the_world(tmp_path:
     opt = world.model.opt
     assert opt.gravity[2] == pytest.approx(-9.81) and opt.disableflags == 0
     assert opt.integrator != 1 and world.model.vis.global_.offwidth != 1234  # (1: RK4)
+
+
+def test_joint_types_and_axes_from_default_classes_count(tmp_path: Path) -> None:
+    """MuJoCo compiles a joint's type and axis from its <default> class: the contract reads
+    the compiled joints (these robots were refused as having no slides)."""
+    path = tmp_path / "classes.xml"
+    path.write_text(robot_xml(
+        '\n      <joint name="jx" class="slide" axis="1 0 0"/>'
+        '\n      <joint name="jy" class="slide" axis="0 1 0"/>'
+        '\n      <joint name="jz" class="turn"/>' + GEOM).replace(
+        "<worldbody>", '<default><default class="slide"><joint type="slide"/></default>'
+        '<default class="turn"><joint type="hinge" axis="0 0 1"/></default></default>'
+        "<worldbody>"))
+    assert load_robot(path).joints == ("jx", "jy", "jz")
+    top = tmp_path / "top_default.xml"  # a top-level default: every joint a slide unless given
+    top.write_text(robot_xml(PLANAR.replace(' type="slide"', "") + GEOM).replace(
+        "<worldbody>", '<default><joint type="slide"/></default><worldbody>'))
+    assert load_robot(top).joints == ("jx", "jy", "jz")
+
+
+def test_a_robot_drawn_by_its_collision_geoms_wears_its_agents_colour(tmp_path: Path) -> None:
+    """The README's minimal robot has one geom, a collision geom: with no visual geom to
+    colour, that one takes the agent's colour (SCN agents red), as the shipped robots do."""
+    path = tmp_path / "puck.xml"
+    path.write_text(robot_xml(PLANAR + GEOM))
+    arena = make_arena("atrium")
+    scenario = scenario_from_seed(arena, 2, 0)
+    world = World(arena, [load_robot(path)] * 2, scenario.starts, scenario.goals)
+    for i in range(2):
+        rgba = world.model.geom(f"agent{i}/foot").rgba
+        assert np.allclose(rgba, world.colours[i]) and not np.allclose(rgba, world.colours[1 - i])
+    mixed = tmp_path / "mixed.xml"  # a visual geom present: the collision geom keeps its own
+    mixed.write_text(robot_xml(PLANAR + GEOM.replace("/>", ' rgba="0.1 0.1 0.1 1"/>')
+                               + '<geom name="shell" size="0.1" contype="0" conaffinity="0"/>'))
+    world = World(arena, [load_robot(mixed)] * 2, scenario.starts, scenario.goals)
+    assert np.allclose(world.model.geom("agent0/foot").rgba, [0.1, 0.1, 0.1, 1])
+    assert np.allclose(world.model.geom("agent0/shell").rgba, world.colours[0])
 
 
 def test_missing_file_and_unknown_name(tmp_path: Path) -> None:

@@ -152,6 +152,21 @@ def test_velocity_controller_tracks_command_within_5_percent() -> None:
         assert abs(world.yaw_rates()[0] - command[2]) <= 0.05 * command[2]
 
 
+@pytest.mark.parametrize("command, expected", [
+    ((1e6, 1e5, 0.0), (2.0, 0.2, 0.0)),   # scaled whole (clipped per slide it drove at 45 deg)
+    ((0.8, -0.6, 100.0), (0.8, -0.6, 3.0)),  # yaw clipped alone (it left 0.05 m/s of 1 m/s)
+])
+def test_commands_past_the_limits_keep_their_direction_and_translation(command, expected
+                                                                       ) -> None:
+    arena = make_arena("atrium", radius=20.0, start_radius=15.0)
+    world = World(arena, [DISC], np.array([[-5.0, 0.0]]), np.array([[5.0, 0.0]]))
+    scenario = Scenario(arena, world.starts, world.goals, (SocialForceParams(),))
+    tr = Simulator(world, [_Constant(np.array(command))], scenario, max_steps=8).run()
+    v, expected = tr.velocities[-1, 0], np.array(expected)
+    assert np.linalg.norm(v - expected[:2]) <= 0.05 * np.linalg.norm(expected[:2])
+    assert abs(world.yaw_rates()[0] - expected[2]) <= 0.05 * max(expected[2], 1.0)
+
+
 def test_overlapping_discs_register_contact() -> None:
     arena = make_arena("atrium")
     starts = np.array([[0.0, 0.0], [0.4, 0.0]])  # 0.1 m overlap

@@ -173,6 +173,24 @@ def make(scenario, agents, robots, options):
 """
 
 
+def test_a_cell_whose_plugin_raises_is_named_and_a_sweep_with_nothing_done_leaves_nothing(
+        tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch):
+    """The error of a plug-in's own code named no cell; a new sweep whose only cell failed
+    left OUT/sweep.json with no cells (a new study that fails leaves nothing)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "raiseplug.py").write_text(_WAIT_PLANNER.replace(
+        "        return PlanarVelocity", "        raise ValueError('boom')\n        return X"))
+    suite = _write_suite(tmp_path / "r.toml", checkpoints, 'max_steps = 5', 'planner = '
+                         '["raiseplug:make"]')
+    code, _, err = _cli(["sweep", str(suite), "--out", "out/sw", "--workers", "1", "--quiet"],
+                        capsys)
+    assert code == 1 and err.count("\n") == 1, err
+    assert err.startswith("scn-mujoco: error in your code: cell 000_cell: ValueError: boom (at"
+                          " raiseplug.py:"), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_finished_cell_whose_plugin_or_robot_was_edited_is_refused_not_kept(
         tmp_path: Path, checkpoints: Path, capsys: pytest.CaptureFixture[str],
         monkeypatch: pytest.MonkeyPatch):
@@ -363,6 +381,17 @@ def test_dry_run_refuses_a_dataset_robot_that_does_not_fit(tmp_path: Path,
     assert code == 2 and err.count("\n") == 1
     assert "datasets[0].robot: " in err and "footprint" in err, err
     assert not out.exists()
+    # a position-actuated robot, which the dataset generator cannot drive: the dry run passed
+    # it, and the real run left sweep.json and a .partial behind
+    positioned = tmp_path / "pos.xml"
+    positioned.write_text(disc.read_text().replace("<motor ", '<position kp="2000" ')
+                          .replace("<velocity ", '<position kp="2000" '))
+    suite.write_text(suite.read_text().replace(str(big), str(positioned)))
+    for extra in (["--dry-run"], []):
+        code, _, err = _cli(["sweep", str(suite), "--out", str(out), *extra], capsys)
+        assert code == 2 and err.count("\n") == 1, err
+        assert "datasets[0].robot: robot pos (" in err and "position actuators" in err, err
+        assert not out.exists()
 
 
 def test_missing_suite_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]):

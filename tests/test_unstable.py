@@ -54,13 +54,14 @@ def test_cli_run_unstable_robot_one_line_exit_2(tmp_path: Path, unstable_robot: 
     assert "Traceback" not in proc.stderr
     assert "unstable" in lines[0]  # refused by the robot's dry run at load (robots.py)
     assert "mjWARN_BAD" in lines[0]
+    assert "at DOF 0 (joint slide_x)" in lines[0]  # the joint named, not only its index
     assert not out.exists()
 
 
 def test_batch_loop_unstable_robot_raises(unstable_robot: Path) -> None:
     arena = make_arena("atrium")
     scenarios = [scenario_from_seed(arena, 2, 0)]
-    with pytest.raises(SimulationError, match="mjWARN_BAD"):
+    with pytest.raises(SimulationError, match=r"mjWARN_BAD.* DOF \d+ \(joint agent\d/\w+\)"):
         # dry_run=False: the batch loop's own detection (the dry run would refuse the robot)
         run_social_force_batch(scenarios, load_robot(str(unstable_robot), dry_run=False),
                                max_steps=20)

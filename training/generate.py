@@ -25,7 +25,6 @@ import contextlib
 import dataclasses
 import datetime
 import json
-import multiprocessing as mp
 import os
 import platform
 import time
@@ -40,8 +39,8 @@ import numpy as np
 from tqdm import tqdm
 
 from scn_mujoco.arenas import ARENAS, Arena, make_arena
-from scn_mujoco.backend import BackendSpec, make_backend
-from scn_mujoco.batch import check_explore, run_social_force_batch
+from scn_mujoco.backend import BackendSpec, make_backend, process_map
+from scn_mujoco.batch import check_batch_robot, check_explore, run_social_force_batch
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP, T_F, T_H, T_P, TIME_LIMIT, K
 from scn_mujoco.controllers.social_force import SocialForceParams
 from scn_mujoco.errors import ConfigError, DatasetError
@@ -203,6 +202,7 @@ def check_generation(path: Path, spec: DatasetSpec, workers: int, chunk_size: in
     arena = make_arena(spec.arena)
     scenario_from_seed(arena, spec.n_agents, experiment_seed(spec.seed, 0))  # fits the arena?
     check_fits(_robot(spec.robot), arena, MIN_SEPARATION)
+    check_batch_robot(_robot(spec.robot), "--robot")
     _check_chunk_memory(spec, workers, min(chunk_size, spec.n_experiments),
                         "--workers, --chunk-size")
     if not path.exists() and not partial_path(path).exists():
@@ -460,8 +460,7 @@ def _simulated(
         yield from map(_run_task, tasks)
         return
     # spawn: fresh interpreters, no MuJoCo or OpenGL state inherited through fork.
-    with mp.get_context("spawn").Pool(procs) as pool:
-        yield from pool.imap(_run_task, tasks)
+    yield from process_map(_run_task, tasks, procs)
 
 
 def generate_dataset(

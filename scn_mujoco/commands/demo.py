@@ -10,7 +10,12 @@ from __future__ import annotations
 
 import argparse
 
-from scn_mujoco.commands.run import DEFAULT_VIDEO_SIZE, execute_episode, video_options
+from scn_mujoco.commands.run import (
+    DEFAULT_VIDEO_SIZE,
+    execute_episode,
+    print_summary,
+    video_options,
+)
 from scn_mujoco.config import DEMO_POLICIES, RunConfig, demo_config, policies_from_text
 from scn_mujoco.episode import build_episode
 from scn_mujoco.outputs import RunOutputs
@@ -56,9 +61,11 @@ def handle(args: argparse.Namespace) -> int:
     video = video_options(args.size, args.fps, "top")
     episode = build_episode(config(args))
     with outputs.writing():
-        _, metrics = execute_episode(episode, out, video=video,
-                                     video_path=str(out / "video.mp4"),
-                                     rerun_path=str(out / "run.rrd"))
+        traj, metrics = execute_episode(episode, out, video=video,
+                                        video_path=str(out / "video.mp4"),
+                                        rerun_path=str(out / "run.rrd"))
+    # (reported once every output is in place: a closed stdout keeps them)
+    print_summary(traj, metrics, out, [str(out / "video.mp4"), str(out / "run.rrd")])
     video = metrics.get("video", {})
     print(f"demo written to {out}/:")
     print(f"  video.mp4       {video.get('frames', '?')} frames at {video.get('fps', '?')} fps"

@@ -93,10 +93,10 @@ def handle(args: argparse.Namespace) -> int:
     check_steps(cfg.max_steps, max(cfg.agents), processes=workers)
     backend = spec_from_args(args)
     backend.preflight()
-    _note_robots(cfg)
     if args.dry_run:
         from scn_mujoco.study.estimate import estimate_cost
 
+        _note_robots(cfg)
         est = estimate_cost(cfg, workers=workers)
         cells = ", ".join(f"{c} {v:.2f} s" for c, v in est["simulation_s_per_scenario"].items())
         print(f"measured {est['measured_scenarios']} scenarios (simulation per scenario: {cells})")
@@ -107,6 +107,7 @@ def handle(args: argparse.Namespace) -> int:
               f" {est['analysis_s'] / 60:.1f} min, total {est['total_s'] / 60:.1f} min")
         return 0
     out = check_output_dir(args.out)
+    _note_robots(cfg)  # (after the output's checks: a refused command prints one line)
     with output_lock(out):
         report = run_study(cfg, out, workers=workers, progress=not args.quiet, backend=backend)
     run = report["run"]

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from scn_mujoco.arenas import ARENAS, make_arena
-from scn_mujoco.config import RunConfig, policies_from_text
+from scn_mujoco.config import DEFAULT_AGENTS, RunConfig, policies_from_text
 from scn_mujoco.episode import Episode, build_episode
 from scn_mujoco.errors import ConfigError, ScenarioError
 from scn_mujoco.io import write_json_atomic
@@ -80,7 +80,7 @@ def run_config(args: argparse.Namespace) -> RunConfig:
     listed = policies_from_text(args.policy)
     n = getattr(args, "agents", None)
     if n is None:  # ``--policy scn,sf,sf`` is three agents
-        n = len(listed) if len(listed) > 1 else 4
+        n = len(listed) if len(listed) > 1 else DEFAULT_AGENTS
     if n <= 0:
         raise ConfigError(f"--agents must be positive, got {n}")
     if args.max_steps is not None and args.max_steps <= 0:
@@ -164,15 +164,19 @@ def execute(args: argparse.Namespace, out: Path, *, quiet: bool = False) -> tupl
     outputs.check()
     episode, video = prepare(args)
     with outputs.writing():
-        return execute_episode(episode, out, video=video, video_path=args.video,
-                               rerun_path=args.rerun, quiet=quiet)
+        traj, metrics = execute_episode(episode, out, video=video, video_path=args.video,
+                                        rerun_path=args.rerun)
+    if not quiet:  # (after the outputs are in place: a closed stdout keeps them)
+        print_summary(traj, metrics, out, [p for p in (args.video, args.rerun) if p])
+    return traj, metrics
 
 
 def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
-                    video_path: str | None = None, rerun_path: str | None = None,
-                    quiet: bool = False) -> tuple[Trajectory, dict]:
+                    video_path: str | None = None, rerun_path: str | None = None
+                    ) -> tuple[Trajectory, dict]:
     """Run a built episode and write DIR/trajectory.npz, DIR/metrics.json and, when asked, the
-    video and the rerun recording; returns the trajectory and the metrics."""
+    video and the rerun recording; returns the trajectory and the metrics (prints nothing:
+    callers report once the outputs are in place)."""
     t0 = time.perf_counter()
     traj = episode.run()
     wall = time.perf_counter() - t0
@@ -181,22 +185,17 @@ def execute_episode(episode: Episode, out: Path, *, video: dict | None = None,
     model = _model_used(episode)
     if model is not None:
         metrics["checkpoint"] = model
-    written = []
     if video is not None and video_path:
         from scn_mujoco.render import write_video
 
         stats = write_video(traj, episode.world, video_path, **video)
         metrics["video"] = stats
-        written.append(video_path)
     if rerun_path:
         from scn_mujoco.record import write_recording
 
         write_recording(traj, rerun_path)
-        written.append(rerun_path)
     traj.save(out / "trajectory.npz")
     write_json_atomic(out / "metrics.json", metrics, what="metrics")
-    if not quiet:
-        _summary(traj, metrics, wall, out, written)
     return traj, metrics
 
 
@@ -217,7 +216,9 @@ def _model_used(episode: Episode, digest: bool = True) -> dict | None:
     return {"path": str(path), **({"sha256": sha256_file(path)} if digest else {})}
 
 
-def _summary(traj: Trajectory, metrics: dict, wall: float, out: Path, extra: list) -> None:
+def print_summary(traj: Trajectory, metrics: dict, out: Path, extra: list) -> None:
+    """The run's summary on stdout: arrivals, collisions, the files written."""
+    wall = metrics["wall_time_s"]
     ttd = metrics["time_to_destination"]
     arrived = sum(t is not None for t in ttd)
     c = metrics["collisions"]

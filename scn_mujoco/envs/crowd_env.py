@@ -37,6 +37,7 @@ from gymnasium import spaces
 from scn_mujoco.config import RunConfig
 from scn_mujoco.constants import ACTION_SPEED
 from scn_mujoco.controllers.base import Observation, PlanarVelocity
+from scn_mujoco.controllers.straight import StraightToGoal
 from scn_mujoco.envs.features import BraidFeature, EntropyFeature
 from scn_mujoco.envs.observe import AgentFrame, ObservationLayout, observe
 from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
@@ -49,11 +50,28 @@ from scn_mujoco.validation import split_names
 #: The robot under test is agent 0.
 _ROBOT = np.array([0])
 
-#: Nominal policy of a learning agent: never asked (its command is the action), it only names
-#: the agent in recordings and gives it a velocity controller.
-LEARNER_POLICY = "straight"
+
+
+class Learner(StraightToGoal):
+    """A learning agent's nominal policy: its command is the action, so it only names the agent
+    in recordings (``learner``, where ``straight`` mislabelled it) and gives it a velocity
+    controller; asked only for an agent given no action, it drives straight at the goal."""
+
+    name = "learner"
+
+
+def learner_policy(scenario: Any, agents: np.ndarray, robots: Any, options: dict) -> Learner:
+    """Factory of :class:`Learner` (the environments' ``LEARNER_POLICY``)."""
+    return Learner()
+
+
+#: Policy of every learning agent.
+LEARNER_POLICY = "scn_mujoco.envs.crowd_env:learner_policy"
 #: Largest scenario seed drawn on reset.
 MAX_SCENARIO_SEED = 2**31 - 1
+#: Largest scenario seed given by ``options={"scenario_seed": k}``: every seed ``run --seed``
+#: and the studies use (a study's 63-bit scenario seeds were refused).
+MAX_GIVEN_SCENARIO_SEED = 2**63 - 1
 
 
 #: Longest ``braid_length`` an environment takes (its observation holds that many generators).
@@ -119,11 +137,11 @@ def crowd_names(crowd: str | Sequence[str], n_crowd: int) -> tuple[str, ...]:
 
 
 def checked_scenario_seed(value: Any) -> int:
-    """``reset(options={"scenario_seed": s})``: s an integer in [0, MAX_SCENARIO_SEED]."""
+    """``reset(options={"scenario_seed": s})``: s an integer in [0, MAX_GIVEN_SCENARIO_SEED]."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) \
-            or not 0 <= int(value) <= MAX_SCENARIO_SEED:
-        raise ConfigError(f"options['scenario_seed'] must be an integer in [0,"
-                          f" {MAX_SCENARIO_SEED}], got {value!r}")
+            or not 0 <= int(value) <= MAX_GIVEN_SCENARIO_SEED:
+        raise ConfigError(f"options['scenario_seed'] must be an integer in [0, 2**63), got"
+                          f" {value!r}")
     return int(value)
 
 
@@ -147,7 +165,8 @@ class SceneRunner:
         self.learners = [int(i) for i in learners]
         self.entropy_model = (EntropyFeature(config.n_agents, entropy_checkpoint) if entropy
                               else None)
-        self.episode: Episode = build_episode(config)  # validates everything, compiles the world
+        # (validates everything, compiles the world; a learner's global generators are its own)
+        self.episode: Episode = build_episode(config, seed_globals=False)
         self.layout = ObservationLayout.for_arena(
             self.episode.world.arena, config.n_agents, max_others, braid_length=braid_length,
             entropy=entropy,
@@ -196,10 +215,13 @@ class SceneRunner:
         """The action (F_i velocity in units of ``max_speed``, (2,)) as a world-frame velocity
         command [m/s]."""
         try:
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            given = np.asarray(action)
+            if given.dtype.kind not in "iuf":  # (booleans and strings would convert)
+                raise TypeError
+            a = given.astype(np.float64)
         except (TypeError, ValueError):
             a = np.full(1, np.nan)  # not numbers: refused below
-        if a.shape != (2,) or not np.isfinite(a).all():
+        if a.shape != (2,) or not np.isfinite(a).all():  # ((1, 2) is outside the space too)
             raise ConfigError(f"an action is 2 finite numbers (vx, vy) in units of max_speed,"
                               f" got {np.asarray(action).tolist()}")
         a = np.clip(a, -1.0, 1.0) * max_speed

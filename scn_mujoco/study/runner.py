@@ -15,7 +15,6 @@ scenario's result does not depend on the number of workers.
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -254,12 +253,10 @@ def parallel_map(fn: Any, items: list[Any], workers: int, *, ordered: bool = Fal
         finally:
             torch.set_num_threads(threads)
         return
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(min(workers, len(items)), initializer=_init_worker) as pool:
-        if ordered:
-            yield from pool.imap(fn, items)
-        else:
-            yield from pool.imap_unordered(fn, items)
+    from scn_mujoco.backend import process_map
+
+    yield from process_map(fn, items, min(workers, len(items)), initializer=_init_worker,
+                           ordered=ordered)
 
 
 def run_tasks(tasks: list[ScenarioTask], workers: int, *, progress: bool = True,
