@@ -578,4 +578,20 @@ def test_dry_run_estimates_and_writes_nothing(checkpoints: Path, tmp_path: Path,
     assert code == 0, err
     assert "estimate for 3 scenario tasks with 1 workers" in stdout
     assert "measured 2 scenarios" in stdout
+    assert "worker start-up 0.0 s per pool" in stdout  # (one worker: no pool to start)
     assert not out.exists()
+
+
+def test_dry_run_counts_the_worker_start_up_of_a_pool(checkpoints: Path) -> None:
+    """With workers, each phase starts a pool of spawn processes; on a small study that was
+    most of the time (estimated 0.1 min, took 13 s), and the estimate left it out."""
+    from scn_mujoco.cli import build_parser
+    from scn_mujoco.study.estimate import estimate_cost
+    from scn_mujoco.study.options import config_from_args
+
+    args = build_parser().parse_args(_args(Path("unused"), checkpoints))
+    est = estimate_cost(config_from_args(args), workers=2)
+    assert est["worker_startup_s"] > 0.0
+    per = est["simulation_s_per_scenario"]
+    assert est["simulation_s"] == pytest.approx(sum(per.values()) * SCENARIOS / 2
+                                                + est["worker_startup_s"])

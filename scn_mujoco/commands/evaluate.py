@@ -101,7 +101,8 @@ def handle(args: argparse.Namespace) -> int:
         cells = ", ".join(f"{c} {v:.2f} s" for c, v in est["simulation_s_per_scenario"].items())
         print(f"measured {est['measured_scenarios']} scenarios (simulation per scenario: {cells})")
         print(f"analysis per scenario task {est['analysis_s_per_scenario']:.2f} s, report"
-              f" overhead {est['report_fixed_s']:.1f} s")
+              f" overhead {est['report_fixed_s']:.1f} s, worker start-up"
+              f" {est['worker_startup_s']:.1f} s per pool (2 pools)")
         print(f"estimate for {est['tasks']} scenario tasks with {workers} workers:"
               f" simulation {est['simulation_s'] / 60:.1f} min, analysis"
               f" {est['analysis_s'] / 60:.1f} min, total {est['total_s'] / 60:.1f} min")

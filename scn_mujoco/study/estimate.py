@@ -9,9 +9,12 @@ separately; the rest of the report (statistics, figures) does not grow with the 
     analysis [s]   = sum over cells of (per-scenario analysis time x scenarios) / workers
                      + (report time - measured per-scenario analysis time)
 
-The per-scenario analysis runs in the workers, the rest in one process. Both are estimates on
-the machine as loaded at the time of measuring (the statistics' cost grows slowly with the
-scenarios and is taken as fixed).
+The per-scenario analysis runs in the workers, the rest in one process. With more than one
+worker, each of the two phases starts a pool of fresh ``spawn`` processes, and one worker's
+start-up (an interpreter importing the study's modules and torch) is measured and counted
+twice: on small studies it was most of the time. Both are estimates on the machine as loaded
+at the time of measuring (the statistics' cost grows slowly with the scenarios and is taken
+as fixed).
 """
 
 from __future__ import annotations
@@ -52,13 +55,15 @@ def estimate_cost(cfg: StudyConfig, *, workers: int, k: int = 2) -> dict[str, An
         report_s = time.perf_counter() - t0
         per_scenario = _per_scenario_analysis(small, out, tasks)
     sim_per = {c: sum(v) / len(v) for c, v in per_cell.items()}
-    simulation = sum(sim_per.values()) * cfg.scenarios / max(workers, 1)
     total_tasks = len(per_cell) * cfg.scenarios
+    startup = _worker_startup_s() if workers > 1 and total_tasks > 1 else 0.0
+    simulation = sum(sim_per.values()) * cfg.scenarios / max(workers, 1) + startup
     fixed = max(report_s - per_scenario * len(tasks), 0.0)
-    analysis_total = per_scenario * total_tasks / max(workers, 1) + fixed
+    analysis_total = per_scenario * total_tasks / max(workers, 1) + fixed + startup
     return {
         "measured_scenarios": len(tasks),
         "simulation_s_per_scenario": sim_per,
+        "worker_startup_s": startup,
         "simulation_s": simulation,
         "analysis_s": analysis_total,
         "total_s": simulation + analysis_total,
@@ -88,3 +93,20 @@ def _per_scenario_analysis(cfg: StudyConfig, out: Path, tasks: list[Any]) -> flo
         return (time.perf_counter() - t0) / max(len(tasks), 1)
     finally:
         torch.set_num_threads(threads)
+
+
+def _import_study_modules(_: object) -> None:
+    """What a study worker imports before its first task (the task itself is not run)."""
+    import scn_mujoco.study.analysis  # noqa: F401
+    import scn_mujoco.study.runner  # noqa: F401
+
+
+def _worker_startup_s() -> float:
+    """Wall time [s] to start one ``spawn`` worker of the study's pools and import its modules."""
+    from scn_mujoco.backend import process_map
+
+    from .runner import _init_worker
+
+    t0 = time.perf_counter()
+    list(process_map(_import_study_modules, [None], 1, initializer=_init_worker))
+    return time.perf_counter() - t0
