@@ -210,7 +210,18 @@ def test_report_matches_a_scipy_recomputation_from_the_trajectories(
             ok = np.isfinite(a) & np.isfinite(b)
             t = comp["ttd"]
             assert t["n_pairs"] == int(ok.sum()), key
+            assert t["dropped_pairs"] == len(a) - int(ok.sum()), key
             paired += int(ok.sum() >= 2)
+            # every scenario, the agents that did not arrive at the time limit (a lower bound)
+            ca, cb = (np.where(np.isfinite(ttd[k]), ttd[k], MAX_STEPS * 0.2).mean(axis=1)
+                      for k in (ka, kb))
+            c = t["censored"]
+            assert c["limit_s"] == pytest.approx(MAX_STEPS * 0.2) and c["n_pairs"] == len(ca)
+            assert c["mean_diff"] == pytest.approx((ca - cb).mean(), abs=1e-12), key
+            if np.any(ca != cb):
+                assert c["p_wilcoxon"] == pytest.approx(sps.wilcoxon(ca, cb).pvalue), key
+                assert c["p_wilcoxon_less"] == pytest.approx(
+                    sps.wilcoxon(ca, cb, alternative="less").pvalue), key
             if not ok.any():  # e.g. a scene in which nobody arrived within the time limit
                 assert t["mean_diff"] is None and t["p_wilcoxon"] is None, key
                 continue
@@ -595,3 +606,61 @@ def test_dry_run_counts_the_worker_start_up_of_a_pool(checkpoints: Path) -> None
     per = est["simulation_s_per_scenario"]
     assert est["simulation_s"] == pytest.approx(sum(per.values()) * SCENARIOS / 2
                                                 + est["worker_startup_s"])
+
+
+def test_the_verdict_takes_its_direction_from_the_rank_test_and_counts_the_non_arrived(
+        ) -> None:
+    """A mean below zero with most scenarios slower was rated faster (the two-sided rank test
+    significant the other way); a planner that kept crowd agents from arriving was rated faster
+    because the scenarios it spoiled were left out of the test."""
+    from scn_mujoco.study.report import _verdict
+    from scn_mujoco.study.stats import paired_tests, ttd_comparison
+
+    diff = np.r_[np.full(34, 0.2), np.full(6, -3.0)]  # mean -0.28 s, 85 % of scenarios slower
+    base = np.linspace(6.0, 9.0, 40)
+    t = paired_tests(base + diff, base)
+    assert t["mean_diff"] < 0 and t["p_wilcoxon"] < 0.05
+    assert t["p_wilcoxon_greater"] < 0.025 < t["p_wilcoxon_less"]
+    assert _verdict([t], "yes", "weak") == "no"
+    assert _verdict([paired_tests(base - 0.5 + 0.01 * np.sin(base), base)], "yes", "weak") == \
+        "yes"
+    # 12 scenarios of 2 crowd agents: the planner is 1 s faster where all arrive, but in two
+    # scenarios one crowd agent never arrives (a 30 s limit)
+    rng = np.random.default_rng(0)
+    b = rng.uniform(6.0, 9.0, (12, 2))
+    a = b - 1.0
+    a[:2, 0] = np.nan
+    t = ttd_comparison(a, b, limit=30.0)
+    assert t["n_pairs"] == 10 and t["dropped_pairs"] == 2 and t["mean_diff"] == pytest.approx(-1)
+    ca = np.where(np.isfinite(a), a, 30.0).mean(axis=1)
+    c = t["censored"]
+    assert c["mean_diff"] == pytest.approx((ca - b.mean(axis=1)).mean())
+    assert c["mean_diff"] > 0  # with the two spoiled scenarios the planner is slower on average
+    assert c["p_wilcoxon"] == pytest.approx(sps.wilcoxon(ca, b.mean(axis=1)).pvalue)
+    assert _verdict([t, c], "yes", "weak") != "yes"
+
+
+def test_the_committed_studies_rules_script_agrees_with_a_fresh_report(study: Path) -> None:
+    """scripts/censored_ttd.py applies the report's verdict rules to a study's samples.npz;
+    on a study reported by this code, its verdicts are the report's, and its TTD differences
+    the report's comparisons."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "censored_ttd.py"
+    spec = importlib.util.spec_from_file_location("censored_ttd", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = module.study_rows(study)
+    report = json.loads((study / "report.json").read_text())
+    assert len(rows) == sum(len(by_n) for by_n in report["cells"].values()) * 2
+    for r in rows:
+        assert r["ttd_now"] == r["ttd_before"] and r["entropy_now"] == r["entropy_before"], r
+        cell = report["cells"][r["arrival"]][r["n"]]
+        names = cell["names"]
+        agent = next(v for k, v in names.items() if k.startswith("agent:")
+                     and v.startswith(f"1{r['planner']}v"))
+        committed = cell["comparisons"][f"{agent} vs {names['full']}"]["ttd"]
+        assert r["full"]["mean_diff"] == pytest.approx(committed["mean_diff"])
+        assert r["full"]["censored"]["mean_diff"] == pytest.approx(
+            committed["censored"]["mean_diff"])
+    assert "Verdicts that change under the current rules: 0 of" in module.markdown(rows, [])

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from scn_mujoco.constants import DT
 from scn_mujoco.metrics import agent_metrics
 
 from .entropy import entropy_with_arrivals
@@ -179,8 +180,9 @@ def analyse_cell(
         entry = {"a": names[c["a"]], "b": names[c["b"]], "kind": c["kind"],
                  "models": [experiments[names[c["a"]]]["evaluation_model"],
                             experiments[names[c["b"]]]["evaluation_model"]]}
-        if c["ttd"]:
-            entry["ttd"] = ttd_comparison(a["ttd"], b["ttd"])
+        if c["ttd"]:  # (the time limit: the last step the entropy axis holds)
+            limit = (a["entropy"].shape[1] - 1) * DT
+            entry["ttd"] = ttd_comparison(a["ttd"], b["ttd"], limit=limit)
         if c["entropy"]:
             entry["entropy"] = entropy_comparison(a["entropy"], b["entropy"])
         comparisons[f"{names[c['a']]} vs {names[c['b']]}"] = entry

@@ -5,13 +5,19 @@ test P, always with the scenario as the unit and the Wilcoxon signed-rank test o
 per-scenario means as the deciding test (p < 0.05):
 
 1. *The crowd agents reach their destinations faster in 1Pv(n-1)SF than in nSF and (n-1)SF*:
-   "yes" when the mean paired difference is negative and significant against both; "faster,
-   but not significantly" when negative against both; else "no". The straight-line control's
-   difference is reported beside it.
+   "yes" when, against both, the mean paired difference is negative and the rank test says
+   lower at p < 0.05 (its one-sided p below 0.025, the two-sided test's level in that
+   direction: the mean and the test can disagree, and the test decides) both on the scenarios
+   in which every crowd agent arrived and on every scenario with the agents that did not
+   arrive counted at the time limit (``censored``: a planner that keeps agents from arriving
+   cannot look faster by their being left out); "no" when the rank test says higher in either
+   test, or the mean difference is not negative; else "faster, but not significantly". The
+   claim names the scenarios left out and the agents that did not arrive, and the
+   straight-line control's difference beside it, with its direction.
 2. *Entropy is lower with P in the scene* (the pre-registered window test, mean entropy over
    steps 25-31, like for like): 1Pv(n-1)SF against nSF with the n-agent model, and the playback
-   1Pv(n-1)SF-1P against (n-1)SF with the (n-1)-agent model; "yes" when both are lower and
-   significant, "lower, but not significantly" when both are lower, else "no".
+   1Pv(n-1)SF-1P against (n-1)SF with the (n-1)-agent model; "yes", "lower, but not
+   significantly" and "no" by the same rule.
 """
 
 from __future__ import annotations
@@ -44,8 +50,12 @@ DEFINITIONS = {
     "tests": "unit = scenario (per-scenario means of agents #2..#n), paired across conditions"
              " sharing scenarios: p_wilcoxon (scipy.stats.wilcoxon, the deciding test),"
              " p_ttest_rel (scipy.stats.ttest_rel), p_welch (scipy.stats.ttest_ind,"
-             " equal_var=False, unpaired); TTD also p_student_agents (the paper's agent-level"
-             " Student t-test, agents treated as independent; for comparison only)",
+             " equal_var=False, unpaired); p_wilcoxon_less / p_wilcoxon_greater: its one-sided"
+             " p (a below / above b), which gives a verdict its direction; TTD also"
+             " p_student_agents (the paper's agent-level Student t-test, agents treated as"
+             " independent; for comparison only), dropped_pairs (scenarios left out because an"
+             " agent did not arrive) and censored (the same tests over every scenario, agents"
+             " that did not arrive counted at the time limit: a lower bound of their time)",
     "effect_size": "mean_diff = mean over paired scenarios of a - b, ci95 = 95 % percentile"
                    " bootstrap interval (9,999 resamples of scenarios), d_z = mean_diff /"
                    " sd(diff)",
@@ -77,13 +87,43 @@ def _ci(t: Mapping[str, Any], digits: int = 2) -> str:
     return f"{d} [{_fmt(ci[0], digits)}, {_fmt(ci[1], digits)}]" if ci else d
 
 
+def _below(t: Mapping[str, Any], key: str) -> bool:
+    """The rank test's one-sided ``key`` p below ALPHA / 2 (two-sided ALPHA, that direction)."""
+    p = t.get(key)
+    return p is not None and p < ALPHA / 2
+
+
 def _verdict(diffs: list[Mapping[str, Any] | None], yes: str, weak: str) -> str:
     if any(t is None or t.get("mean_diff") is None for t in diffs):
         return "undetermined"
     lower = all(t["mean_diff"] < 0 for t in diffs)  # type: ignore[index]
-    sig = all(t["p_wilcoxon"] is not None and t["p_wilcoxon"] < ALPHA  # type: ignore[index]
-              for t in diffs)
-    return yes if lower and sig else weak if lower else "no"
+    if not lower or any(_below(t, "p_wilcoxon_greater") for t in diffs):  # type: ignore[arg-type]
+        return "no"
+    return yes if all(_below(t, "p_wilcoxon_less") for t in diffs) else weak  # type: ignore[arg-type]
+
+
+def _direction(t: Mapping[str, Any] | None, lower: str, higher: str) -> str:
+    """"significantly LOWER", "significantly HIGHER" or "no significant difference" (the rank
+    test's one-sided p against ALPHA / 2)."""
+    if t is None or t.get("mean_diff") is None:
+        return "undetermined"
+    if _below(t, "p_wilcoxon_less"):
+        return f"significantly {lower}"
+    if _below(t, "p_wilcoxon_greater"):
+        return f"significantly {higher}"
+    return "no significant difference"
+
+
+def _counts(t: Mapping[str, Any]) -> str:
+    """The pairs a TTD test used and left out, and its censored twin's difference."""
+    text = f"{t['n_pairs']} scenarios"
+    if t.get("dropped_pairs"):
+        text += f", {t['dropped_pairs']} left out: an agent did not arrive"
+    c = t.get("censored")
+    if c and t.get("dropped_pairs"):
+        text += (f"; with them at the {c['limit_s']:g} s limit {_fmt(c['mean_diff'])} s, p ="
+                 f" {_p(c['p_wilcoxon'])}")
+    return text
 
 
 def cell_claims(cell: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> dict[str, Any]:
@@ -97,15 +137,26 @@ def cell_claims(cell: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> d
         full, red = names["full"], names["reduced"]
         t_full = comps[f"{a} vs {full}"]["ttd"]
         t_red = comps[f"{a} vs {red}"]["ttd"]
-        ttd_v = _verdict([t_full, t_red], "yes", "faster, but not significantly")
+        tested = [t_full, t_red, *(t["censored"] for t in (t_full, t_red) if "censored" in t)]
+        ttd_v = _verdict(tested, "yes", "faster, but not significantly")
         text = (f"crowd agents reach their destinations faster in {a} than in {full} and {red}:"
                 f" {ttd_v} (per-scenario mean difference {_ci(t_full)} s vs {full}, Wilcoxon p ="
-                f" {_p(t_full['p_wilcoxon'])}; {_ci(t_red)} s vs {red}, p ="
-                f" {_p(t_red['p_wilcoxon'])}")
+                f" {_p(t_full['p_wilcoxon'])}, {_counts(t_full)}; {_ci(t_red)} s vs {red}, p ="
+                f" {_p(t_red['p_wilcoxon'])}, {_counts(t_red)}")
         if straight is not None and p != straight:
             s = names[Condition("agent", straight).key]
             t_s = comps[f"{a} vs {s}"]["ttd"]
-            text += f"; {_ci(t_s)} s vs the straight-line control {s}, p = {_p(t_s['p_wilcoxon'])}"
+            text += (f"; vs the straight-line control {s}:"
+                     f" {_direction(t_s, 'faster', 'slower')}, {_ci(t_s)} s, p ="
+                     f" {_p(t_s['p_wilcoxon'])}, {_counts(t_s)}")
+        not_arrived = {k: cell["experiments"][k]["not_arrived"] for k in (a, full, red)
+                       if cell["experiments"].get(k, {}).get("not_arrived")}
+        if not_arrived:
+            text += "; crowd agents that did not arrive: " + ", ".join(
+                f"{v} in {k}" for k, v in not_arrived.items())
+        own = cell["experiments"].get(a, {}).get("agent1", {}).get("not_arrived")
+        if own:  # (excluded from the tests, which measure the crowd, but not to be hidden)
+            text += f"; agent #1 itself did not arrive in {own} scenarios"
         ttd = {"verdict": ttd_v, "text": text + ")"}
         w_full = comps[f"{a} vs {full}"]["entropy"]["window"]
         w_red = comps[f"{pb} vs {red}"]["entropy"]["window"]
@@ -120,9 +171,10 @@ def cell_claims(cell: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> d
                 sp = names[Condition("playback", straight).key]
                 ws = comps[f"{a} vs {s}"]["entropy"]["window"]
                 wsp = comps[f"{pb} vs {sp}"]["entropy"]["window"]
-                text += (f"; against the straight-line control {_ci(ws, 3)} nats, p ="
-                         f" {_p(ws['p_wilcoxon'])}, playbacks {_ci(wsp, 3)}, p ="
-                         f" {_p(wsp['p_wilcoxon'])}")
+                text += (f"; against the straight-line control:"
+                         f" {_direction(ws, 'lower', 'higher')}, {_ci(ws, 3)} nats, p ="
+                         f" {_p(ws['p_wilcoxon'])}, playbacks {_direction(wsp, 'lower', 'higher')},"
+                         f" {_ci(wsp, 3)}, p = {_p(wsp['p_wilcoxon'])}")
             text += ")"
         out[p.label] = {"ttd": ttd, "entropy": {"verdict": ent_v, "text": text}}
     return out

@@ -113,6 +113,16 @@ def _wilcoxon(a: np.ndarray, b: np.ndarray) -> float | None:
         return None
 
 
+def _wilcoxon_sided(a: np.ndarray, b: np.ndarray, alternative: str) -> float | None:
+    """One-sided Wilcoxon signed-rank p of a - b (``less``: a below b), None where undefined."""
+    if a.size < 1 or not np.any(a != b):
+        return None
+    try:
+        return _finite(_quiet(sps.wilcoxon, a, b, alternative=alternative).pvalue)
+    except ValueError:
+        return None
+
+
 def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[str, Any]:
     """Tests of per-scenario samples a against b (rows aligned, NaN = no sample).
 
@@ -123,8 +133,10 @@ def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[s
     Returns:
         ``n_pairs`` (scenarios with both), ``mean_a``, ``mean_b`` (over the pairs),
         ``mean_diff`` (a - b), ``ci95`` ([low, high] of the mean difference), ``d_z``,
-        ``p_wilcoxon``, ``p_ttest_rel``, ``t_rel``, ``n_a``, ``n_b`` (scenarios with a sample
-        on each side), ``p_welch``, ``t_welch``; None where undefined.
+        ``p_wilcoxon`` (two-sided), ``p_wilcoxon_less`` and ``p_wilcoxon_greater`` (one-sided:
+        a below, above b; the direction of a verdict is the rank test's, not the mean's),
+        ``p_ttest_rel``, ``t_rel``, ``n_a``, ``n_b`` (scenarios with a sample on each side),
+        ``p_welch``, ``t_welch``; None where undefined.
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -137,7 +149,10 @@ def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[s
         "mean_b": _finite(xb.mean()) if xb.size else None,
         "mean_diff": _finite(d.mean()) if d.size else None,
         "ci95": bootstrap_ci(d) if effect else None,
-        "d_z": None, "p_wilcoxon": _wilcoxon(xa, xb), "p_ttest_rel": None, "t_rel": None,
+        "d_z": None, "p_wilcoxon": _wilcoxon(xa, xb),
+        "p_wilcoxon_less": _wilcoxon_sided(xa, xb, "less"),
+        "p_wilcoxon_greater": _wilcoxon_sided(xa, xb, "greater"),
+        "p_ttest_rel": None, "t_rel": None,
     }
     if d.size >= 2 and d.std(ddof=1) > 0:
         out["d_z"] = float(d.mean() / d.std(ddof=1))
@@ -151,20 +166,35 @@ def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[s
     return out
 
 
-def ttd_comparison(ttd_a: np.ndarray, ttd_b: np.ndarray) -> dict[str, Any]:
+def ttd_comparison(ttd_a: np.ndarray, ttd_b: np.ndarray, limit: float | None = None
+                   ) -> dict[str, Any]:
     """TTD of condition a against b: scenario-level tests plus the paper's agent-level test.
 
     Args:
         ttd_a, ttd_b: (S, A) agent TTDs [s] of the same scenarios, NaN = did not arrive.
+        limit: the time limit [s]; given, the comparison is also made with every agent that
+            did not arrive counted as arriving at the limit (``censored``).
 
     Returns:
-        :func:`paired_tests` of the per-scenario means, plus ``relative_diff`` (mean_diff /
-        mean_b), ``p_student_agents`` and ``t_student_agents`` (Student's t on all arrived
-        agents, the paper's test) and ``agents_a``, ``agents_b`` (arrived agents).
+        :func:`paired_tests` of the per-scenario means (scenarios in which every agent
+        arrived on both sides), plus ``dropped_pairs`` (scenarios left out because an agent
+        did not arrive on one side), ``relative_diff`` (mean_diff / mean_b),
+        ``p_student_agents`` and ``t_student_agents`` (Student's t on all arrived agents, the
+        paper's test), ``agents_a``, ``agents_b`` (arrived agents) and, with ``limit``,
+        ``censored``: :func:`paired_tests` (no interval) over every scenario with the agents
+        that did not arrive at ``limit``, a lower bound of their time (a condition that keeps
+        agents from arriving can only look faster by leaving them out, and this test does not
+        leave them out), with ``limit_s``.
     """
     a = np.asarray(ttd_a, dtype=float)
     b = np.asarray(ttd_b, dtype=float)
     out = paired_tests(scenario_means(a), scenario_means(b))
+    out["dropped_pairs"] = int(a.shape[0] - out["n_pairs"])
+    if limit is not None:
+        out["censored"] = {"limit_s": float(limit),
+                           **paired_tests(scenario_means(np.where(np.isfinite(a), a, limit)),
+                                          scenario_means(np.where(np.isfinite(b), b, limit)),
+                                          effect=False)}
     mb, md = out["mean_b"], out["mean_diff"]
     out["relative_diff"] = md / mb if md is not None and mb else None
     xa, xb = a[np.isfinite(a)], b[np.isfinite(b)]
