@@ -23,7 +23,10 @@ instance to set torch's thread count), and in this process for the in-process pa
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import dataclasses
+import itertools
 import logging
 import multiprocessing as mp
 import os
@@ -173,38 +176,93 @@ def process_map(fn: Callable[[T], R], tasks: Sequence[T], procs: int, *,
     """``fn`` over ``tasks`` in ``procs`` ``spawn`` processes: results in task order, or in
     completion order without ``ordered``.
 
-    A worker that dies (a signal such as the out-of-memory killer's, ``os._exit`` in a plug-in)
-    raises :class:`BackendError` here: ``multiprocessing.Pool`` replaced the worker and waited
-    forever for the task it had lost. On any exit from the loop (an error, Ctrl-C, the consumer
-    stopping) the workers are stopped at once rather than left to finish their tasks.
+    * A worker that dies (a signal such as the out-of-memory killer's, ``os._exit`` in a
+      plug-in) raises :class:`BackendError` here: ``multiprocessing.Pool`` replaced the worker
+      and waited forever for the task it had lost.
+    * At most ``2 x procs`` tasks are in flight, and a result is let go once yielded: the
+      memory holds a few results, not every one (dataset chunks are megabytes each).
+    * On any early exit (an error, Ctrl-C, the consumer stopping) the workers are stopped at
+      once rather than left to finish their tasks.
     """
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     executor = ProcessPoolExecutor(procs, mp_context=mp.get_context("spawn"),
                                    initializer=initializer)
+    todo = iter(tasks)
+    window = 2 * max(int(procs), 1)
+    finished = False
     try:
-        futures = [executor.submit(fn, task) for task in tasks]
         if ordered:
-            for future in futures:
-                yield future.result()
+            inflight = collections.deque(executor.submit(fn, t)
+                                         for t in itertools.islice(todo, window))
+            while inflight:
+                result = inflight.popleft().result()
+                for t in itertools.islice(todo, 1):  # (before the yield: workers stay busy)
+                    inflight.append(executor.submit(fn, t))
+                yield result
+                del result
         else:
-            order = {future: i for i, future in enumerate(futures)}
-            pending = set(futures)
+            order = itertools.count()
+            pending = {executor.submit(fn, t): next(order) for t in itertools.islice(todo, window)}
             while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in sorted(done, key=order.__getitem__):
-                    yield future.result()
-    except BrokenProcessPool:
-        raise BackendError(
-            "a worker process died while running a task (killed by a signal, such as the"
-            " out-of-memory killer's, or ended by os._exit); the tasks finished before it are"
-            " kept: run the command again to resume") from None
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=pending.__getitem__):
+                    del pending[future]
+                    result = future.result()
+                    for t in itertools.islice(todo, 1):
+                        pending[executor.submit(fn, t)] = next(order)
+                    yield result
+                    del result
+        finished = True
+    except BrokenProcessPool as exc:
+        raise BackendError(_broken_pool_message(executor, exc)) from None
     finally:
-        for process in list(getattr(executor, "_processes", {}).values()):
-            if process.is_alive():  # (shutdown alone waits for the running tasks)
-                process.terminate()
-        executor.shutdown(wait=True, cancel_futures=True)
+        if finished:
+            executor.shutdown(wait=True)
+        else:
+            _stop_now(executor)
+
+
+def _broken_pool_message(executor: Any, exc: BaseException) -> str:
+    """What broke a pool: a worker that died (its exit code or signal), or a result or an
+    exception that could not be passed back from a worker (the reason, from its traceback)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:  # (the pool is stopping them: their exit codes come in)
+        process.join(timeout=5.0)
+    codes = [p.exitcode for p in processes
+             if p.exitcode not in (None, 0, -15)]  # (-15: the pool's own terminate of the rest)
+    if codes:
+        how = ", ".join(f"killed by signal {-c}" if c < 0 else f"exit code {c}"
+                        for c in dict.fromkeys(codes))
+        return (f"a worker process died while running a task ({how}: a signal such as the"
+                " out-of-memory killer's, or os._exit); what finished is kept: run evaluate or"
+                " sweep again, or dataset generate with --resume, to go on")
+    remote = getattr(exc.__cause__, "tb", None)
+    lines = [line.strip() for line in (remote or "").splitlines()
+             if line.strip().strip("'\"")]  # (the traceback comes between triple quotes)
+    reason = f": {lines[-1]}" if lines else ""
+    return (f"a worker's result or exception could not be passed back to this process{reason}"
+            " (an exception class of a plug-in must be constructible from its message to cross"
+            " processes; run with --workers 1 to see it)")
+
+
+def _stop_now(executor: Any) -> None:
+    """Stop ``executor``'s workers without waiting for their tasks. A worker killed while it
+    sent a large result leaves the pool's result reader waiting for the rest, which this
+    process's copy of the pipe's writing end would keep open for ever: it is closed once the
+    workers are gone, so the reader sees the pipe's end and the pool shuts down."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=10.0)
+    writer = getattr(getattr(executor, "_result_queue", None), "_writer", None)
+    if writer is not None:
+        with contextlib.suppress(OSError):
+            writer.close()
+    executor.shutdown(wait=True, cancel_futures=True)
 
 
 _WORKER_READY: set[str] = set()  # worker_init functions already run in this process

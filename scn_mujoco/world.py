@@ -9,6 +9,7 @@ collision geoms per agent, wall geoms) from those names; reading state is then a
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import mujoco
 import numpy as np
@@ -151,17 +152,8 @@ class World:
             robot = spec.mjcf_model()
             robot.model = f"agent{i}"
             colour = self.colours[i]
-            geoms = robot.find_all("geom")
-            visual = [(g.contype == 0 and g.conaffinity == 0) or (
-                g.dclass is not None and g.dclass.dclass == "visual") for g in geoms]
-            # The agent's colour goes on its light or uncoloured visual geoms; a robot drawn by
-            # its collision geoms alone (no visual geom) gets it on those its file left
-            # uncoloured (a colour it gives is kept).
-            for geom, shown in zip(geoms, visual, strict=True):
-                rgba = geom.rgba
-                if (shown and (rgba is None or float(np.mean(rgba[:3])) > 0.3)
-                        or not any(visual) and rgba is None and geom.material is None):
-                    geom.rgba = colour
+            for geom in _coloured_geoms(spec, robot):
+                geom.rgba = colour
             # Frames sit at the origin; the slide joints' reference positions place each robot
             # at its start (see ``place``), so one compiled world serves every scenario.
             root.worldbody.attach(robot)
@@ -246,3 +238,36 @@ class World:
     def yaw_rates(self) -> np.ndarray:
         """Yaw rates, shape (n,) [rad/s]."""
         return self.data.qvel[self.index.dof[:, 2]].copy()
+
+
+#: MuJoCo's colour of a geom given none.
+_DEFAULT_RGBA = (0.5, 0.5, 0.5, 1.0)
+
+
+def _coloured_geoms(spec: RobotSpec, robot: mjcf.RootElement) -> list[mjcf.Element]:
+    """The geoms of ``robot`` (a fresh tree of ``spec``) that take their agent's colour.
+
+    Its light visual geoms (contype = conaffinity = 0, or of class ``visual``); a robot with no
+    visual geom is drawn by its collision geoms, and those its file left uncoloured (no rgba,
+    no material) take it. What a geom is and how it is coloured are read as MuJoCo compiles
+    the robot, so ``<default>`` classes count (a dark heading marker coloured by its class was
+    painted over, and hid the heading).
+    """
+    model = _compiled_alone(spec)
+    geoms = robot.find_all("geom")
+    ids = [model.geom(g.full_identifier).id for g in geoms]
+    visual = [(model.geom_contype[k] == 0 and model.geom_conaffinity[k] == 0) or (
+        g.dclass is not None and g.dclass.dclass == "visual") for g, k in zip(geoms, ids,
+                                                                             strict=True)]
+    if any(visual):
+        return [g for g, k, v in zip(geoms, ids, visual, strict=True)
+                if v and float(np.mean(model.geom_rgba[k, :3])) > 0.3]
+    return [g for g, k in zip(geoms, ids, strict=True)
+            if tuple(model.geom_rgba[k]) == _DEFAULT_RGBA and model.geom_matid[k] < 0]
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_alone(spec: RobotSpec) -> mujoco.MjModel:
+    """The robot compiled alone (its geoms' compiled contype, conaffinity, rgba, material)."""
+    root = spec.mjcf_model()
+    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())

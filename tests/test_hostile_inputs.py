@@ -1026,8 +1026,15 @@ def test_a_worker_that_dies_ends_the_pool_in_one_error_not_a_hang() -> None:
 
     assert list(process_map(abs, [-1, -2, -3], 2)) == [1, 2, 3]
     assert sorted(process_map(abs, [-1, -2, -3], 2, ordered=False)) == [1, 2, 3]
-    with pytest.raises(BackendError, match="a worker process died while running a task"):
+    with pytest.raises(BackendError, match=r"a worker process died while running a task \(exit"
+                                           r" code [34]"):
         list(process_map(os._exit, [3, 4], 2))
+    # A consumer that stops early, while workers send results of megabytes, returns at once
+    # (killed mid-send, a worker left the pool's reader waiting for ever), and a result is let
+    # go once yielded (every one was kept until the end).
+    results = process_map(np.ones, [4_000_000] * 6, 2)
+    assert next(results).shape == (4_000_000,)
+    results.close()
 
 
 def test_a_study_whose_plugin_kills_its_worker_ends_with_one_line(tmp_path: Path) -> None:
@@ -1040,10 +1047,27 @@ def test_a_study_whose_plugin_kills_its_worker_ends_with_one_line(tmp_path: Path
                timeout=200)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "scn-mujoco: error: a worker process died while running a task (killed by a signal,"
-        " such as the out-of-memory killer's, or ended by os._exit); the tasks finished before"
-        " it are kept: run the command again to resume"], proc.stderr
+        "scn-mujoco: error: a worker process died while running a task (exit code 7: a signal"
+        " such as the out-of-memory killer's, or os._exit); what finished is kept: run evaluate"
+        " or sweep again, or dataset generate with --resume, to go on"], proc.stderr
     assert not (tmp_path / "study").exists()  # (a new study with no result leaves nothing)
+
+
+def test_a_plugin_exception_that_cannot_cross_processes_is_named_as_such(tmp_path: Path
+                                                                         ) -> None:
+    """An exception class whose __init__ takes two arguments cannot be rebuilt from its pickle
+    in this process: the pool broke and it was reported as a dead worker (and Pool hung)."""
+    (tmp_path / "errplug.py").write_text(
+        "class PlannerError(Exception):\n    def __init__(self, agent, reason):\n"
+        "        super().__init__(f'agent {agent}: {reason}')\n\n\nclass P:\n    name = 'p'\n\n"
+        "    def act(self, obs, agents):\n        raise PlannerError(0, 'no path')\n\n\n"
+        "def make(scenario, agents, robots, options):\n    return P()\n")
+    proc = cli(["evaluate", "--agents", "3", "--scenarios", "2", "--planner", "errplug:make",
+                "--workers", "2", "--max-steps", "10", "--quiet", "--out", "study"], tmp_path,
+               timeout=200)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "a worker's result or exception could not be passed back to this process: TypeError:" \
+        " PlannerError.__init__() missing 1 required positional argument" in proc.stderr
 
 
 def test_a_finished_run_keeps_its_outputs_when_stdout_is_closed(tmp_path: Path) -> None:

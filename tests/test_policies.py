@@ -107,7 +107,7 @@ def _one_line_exit_2(proc, needle: str) -> None:
     ("holdplug:missing", "has no attribute 'missing'"),
     ("holdplug:not_a_policy", "returned a int, not a Policy"),
     ("holdplug:explodes", "failed to build: RuntimeError: boom"),
-    # sys.exit at import or in the factory: "error in your code" with exit 1, not refused set-up
+    # sys.exit at import or in the factory: refused set-up (exit 2), as any exception there
     ("holdplug:exits", "failed to build: SystemExit: 5"),
     ("exiting_plug:make", "cannot import policy plug-in 'exiting_plug:make': SystemExit: 4"),
     ("holdplug:CALLS", "is a list, not a factory"),

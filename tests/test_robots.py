@@ -333,6 +333,18 @@ def test_a_robot_drawn_by_its_collision_geoms_wears_its_agents_colour(tmp_path: 
     world = World(arena, [load_robot(mixed)] * 2, scenario.starts, scenario.goals)
     assert np.allclose(world.model.geom("agent0/foot").rgba, [0.1, 0.1, 0.1, 1])
     assert np.allclose(world.model.geom("agent0/shell").rgba, world.colours[0])
+    # visual geoms by a <default> class: the dark marker its class colours keeps its colour
+    # (it was painted over, and the uncoloured footprint too), as the shipped disc's does
+    classes = tmp_path / "classes.xml"
+    classes.write_text(robot_xml(
+        PLANAR + GEOM + '<geom name="shell" class="viz" size="0.1" rgba="0.8 0.8 0.8 1"/>'
+        '<geom name="mark" class="viz" type="box" size="0.05 0.02 0.02"/>').replace(
+        "<worldbody>", '<default><default class="viz"><geom contype="0" conaffinity="0"'
+        ' rgba="0.1 0.1 0.1 1"/></default></default><worldbody>'))
+    world = World(arena, [load_robot(classes)] * 2, scenario.starts, scenario.goals)
+    assert np.allclose(world.model.geom("agent0/shell").rgba, world.colours[0])
+    assert np.allclose(world.model.geom("agent0/mark").rgba, [0.1, 0.1, 0.1, 1])
+    assert np.allclose(world.model.geom("agent0/foot").rgba, [0.5, 0.5, 0.5, 1])
 
 
 def test_missing_file_and_unknown_name(tmp_path: Path) -> None:
