@@ -1037,14 +1037,19 @@ def test_a_worker_that_dies_ends_the_pool_in_one_error_not_a_hang() -> None:
     results.close()
 
 
-def test_a_study_whose_plugin_kills_its_worker_ends_with_one_line(tmp_path: Path) -> None:
-    (tmp_path / "killplug.py").write_text(
-        "import os\n\n\nclass Kill:\n    name = 'kill'\n\n    def act(self, obs, agents):\n"
-        "        os._exit(7)\n\n\ndef make(scenario, agents, robots, options):\n"
-        "    return Kill()\n")
-    proc = cli(["evaluate", "--agents", "3", "--scenarios", "2", "--planner", "killplug:make",
-                "--workers", "2", "--max-steps", "10", "--quiet", "--out", "study"], tmp_path,
+def _study_with_plugin(root: Path, head: str, act: str) -> subprocess.CompletedProcess:
+    """``evaluate --workers 2`` in ``root`` with the plug-in ``plug:make`` whose ``act`` is
+    the one line ``act`` (``head``: the module's first lines)."""
+    (root / "plug.py").write_text(
+        f"{head}\n\n\nclass P:\n    name = 'p'\n\n    def act(self, obs, agents):\n"
+        f"        {act}\n\n\ndef make(scenario, agents, robots, options):\n    return P()\n")
+    return cli(["evaluate", "--agents", "3", "--scenarios", "2", "--planner", "plug:make",
+                "--workers", "2", "--max-steps", "10", "--quiet", "--out", "study"], root,
                timeout=200)
+
+
+def test_a_study_whose_plugin_kills_its_worker_ends_with_one_line(tmp_path: Path) -> None:
+    proc = _study_with_plugin(tmp_path, "import os", "os._exit(7)")
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "scn-mujoco: error: a worker process died while running a task (exit code 7: a signal"
@@ -1057,14 +1062,9 @@ def test_a_plugin_exception_that_cannot_cross_processes_is_named_as_such(tmp_pat
                                                                          ) -> None:
     """An exception class whose __init__ takes two arguments cannot be rebuilt from its pickle
     in this process: the pool broke and it was reported as a dead worker (and Pool hung)."""
-    (tmp_path / "errplug.py").write_text(
-        "class PlannerError(Exception):\n    def __init__(self, agent, reason):\n"
-        "        super().__init__(f'agent {agent}: {reason}')\n\n\nclass P:\n    name = 'p'\n\n"
-        "    def act(self, obs, agents):\n        raise PlannerError(0, 'no path')\n\n\n"
-        "def make(scenario, agents, robots, options):\n    return P()\n")
-    proc = cli(["evaluate", "--agents", "3", "--scenarios", "2", "--planner", "errplug:make",
-                "--workers", "2", "--max-steps", "10", "--quiet", "--out", "study"], tmp_path,
-               timeout=200)
+    proc = _study_with_plugin(
+        tmp_path, "class PlannerError(Exception):\n    def __init__(self, agent, reason):\n"
+        "        super().__init__(f'agent {agent}: {reason}')", "raise PlannerError(0, 'no')")
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "a worker's result or exception could not be passed back to this process: TypeError:" \
         " PlannerError.__init__() missing 1 required positional argument" in proc.stderr
