@@ -123,12 +123,14 @@ def _wilcoxon_sided(a: np.ndarray, b: np.ndarray, alternative: str) -> float | N
         return None
 
 
-def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[str, Any]:
+def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True, sided: bool = True
+                 ) -> dict[str, Any]:
     """Tests of per-scenario samples a against b (rows aligned, NaN = no sample).
 
     Args:
         a, b: (S,) per-scenario means of the two conditions.
         effect: also compute the bootstrap interval (slower).
+        sided: also the one-sided rank tests (None without; the per-step tests need none).
 
     Returns:
         ``n_pairs`` (scenarios with both), ``mean_a``, ``mean_b`` (over the pairs),
@@ -150,8 +152,8 @@ def paired_tests(a: np.ndarray, b: np.ndarray, *, effect: bool = True) -> dict[s
         "mean_diff": _finite(d.mean()) if d.size else None,
         "ci95": bootstrap_ci(d) if effect else None,
         "d_z": None, "p_wilcoxon": _wilcoxon(xa, xb),
-        "p_wilcoxon_less": _wilcoxon_sided(xa, xb, "less"),
-        "p_wilcoxon_greater": _wilcoxon_sided(xa, xb, "greater"),
+        "p_wilcoxon_less": _wilcoxon_sided(xa, xb, "less") if sided else None,
+        "p_wilcoxon_greater": _wilcoxon_sided(xa, xb, "greater") if sided else None,
         "p_ttest_rel": None, "t_rel": None,
     }
     if d.size >= 2 and d.std(ddof=1) > 0:
@@ -248,7 +250,7 @@ def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray) -> dict[str, Any]:
     per: dict[str, list[Any]] = {k: [] for k in ("mean_a", "mean_b", "p_wilcoxon",
                                                   "p_ttest_rel", "p_welch")}
     for T in steps:
-        r = paired_tests(a[:, T], b[:, T], effect=False)
+        r = paired_tests(a[:, T], b[:, T], effect=False, sided=False)
         for k in per:
             per[k].append(r[k])
     for k in ("p_wilcoxon", "p_ttest_rel", "p_welch"):
