@@ -11,13 +11,11 @@ here assumes a disc: any robot that follows the contract works.
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import mink
-import mujoco
 import numpy as np
 
-from scn_mujoco.robots import RobotSpec
+from scn_mujoco.robots import RobotSpec, compiled_alone
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,14 +24,6 @@ class VelocityLimits:
 
     linear: float = 2.0
     angular: float = 3.0
-
-
-@functools.lru_cache(maxsize=32)
-def _robot_alone(robot: RobotSpec) -> mujoco.MjModel:
-    """The robot compiled alone, once per robot model and process (parsing its MJCF costs tens
-    of milliseconds, more than an episode of a few dozen steps; controllers only read it)."""
-    root = robot.mjcf_model()
-    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
 
 
 class VelocityController:
@@ -47,7 +37,7 @@ class VelocityController:
 
     def __init__(self, robot: RobotSpec, limits: VelocityLimits = VelocityLimits(),
                  solver: str = "daqp") -> None:
-        self.model = _robot_alone(robot)
+        self.model = compiled_alone(robot)
         self.configuration = mink.Configuration(self.model)
         self.base = robot.base
         self.solver = solver

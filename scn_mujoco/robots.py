@@ -86,6 +86,14 @@ class RobotSpec:
         return drop_world_settings(mjcf.from_path(str(self.path)))
 
 
+@functools.lru_cache(maxsize=32)
+def compiled_alone(robot: RobotSpec) -> mujoco.MjModel:
+    """The robot compiled alone, once per robot model and process (parsing its MJCF costs tens
+    of milliseconds, more than an episode of a few dozen steps); callers only read it."""
+    root = robot.mjcf_model()
+    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+
+
 #: A robot file's elements that set the whole world, not the robot: the world's own govern.
 WORLD_SETTINGS = ("option", "size", "visual", "statistic")
 
@@ -426,7 +434,7 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
             f"{where}: <worldbody> holds geom(s) {names} outside the base body; a robot's geoms"
             " belong in its base body (or bodies under it): in <worldbody> each copy would stay"
             " behind as a fixed obstacle in the arena")
-    kinds: dict[str, str] = {}
+    tags: dict[str, list[str]] = {}  # joint -> the kinds of the actuators on it, in order
     joint_names = [j.name for j in root.find_all("joint") if j.name]
     for act in root.actuator.all_children():
         joint = act.joint
@@ -435,7 +443,8 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
             raise RobotContractError(
                 f"{where}: a <{act.tag}> actuator drives joint {jname!r}, which the model does"
                 f" not have (its joints: {', '.join(joint_names)})")
-        kinds.setdefault(jname, act.tag)
+        tags.setdefault(jname, []).append(act.tag)
+    kinds = {jname: kinds_of[0] for jname, kinds_of in tags.items()}
     xml, assets = root.to_xml_string(), root.get_assets()
     try:
         model = mujoco.MjModel.from_xml_string(xml, assets)
@@ -445,10 +454,10 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     # The planar joints as MuJoCo compiled them: types and axes from <default> classes count.
     first = int(model.body_jntadr[body_id])
     base_joints = range(first, first + int(model.body_jntnum[body_id]))
+    role_of = {j: _planar_role(int(model.jnt_type[j]), model.jnt_axis[j]) for j in base_joints}
     roles: dict[str, int] = {}
     others: list[int] = []
-    for j in base_joints:
-        role = _planar_role(int(model.jnt_type[j]), model.jnt_axis[j])
+    for j, role in role_of.items():
         if role is None or role.startswith("-") or role in roles:
             others.append(j)
         else:
@@ -464,8 +473,7 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
                                          ("hinge joint about z", "z")) if role not in roles]
     if missing:
         found = ", ".join(described(j) for j in base_joints)
-        reversed_ = [described(j) for j in others
-                     if (_planar_role(int(model.jnt_type[j]), model.jnt_axis[j]) or "")[:1] == "-"]
+        reversed_ = [described(j) for j in others if (role_of[j] or "").startswith("-")]
         hint = (f"; reversed axes are not supported ({', '.join(reversed_)}): use axis=\"1 0 0\","
                 " \"0 1 0\" and \"0 0 1\"" if reversed_ else "")
         tilted = [f"{model.joint(j).name or '(unnamed)'} is"
@@ -494,12 +502,11 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
             "world's x or y)")
     planar = (slide_x, slide_y, hinge)
     for jname in planar:
-        tags = [act.tag for act in root.actuator.all_children()
-                if (act.joint.name if isinstance(act.joint, mjcf.Element) else act.joint) == jname]
-        if len(tags) > 1:  # (the controllers would drive one and leave the other at ctrl 0)
+        on_it = tags.get(jname, [])
+        if len(on_it) > 1:  # (the controllers would drive one and leave the other at ctrl 0)
             raise RobotContractError(
-                f"{where}: joint {jname!r} is driven by {len(tags)} actuators"
-                f" ({' and '.join(f'<{t}>' for t in tags)}); the contract needs exactly one on"
+                f"{where}: joint {jname!r} is driven by {len(on_it)} actuators"
+                f" ({' and '.join(f'<{t}>' for t in on_it)}); the contract needs exactly one on"
                 " each planar joint")
     missing_act = [j for j in (slide_x, slide_y) if j not in kinds]
     if missing_act:

@@ -9,7 +9,6 @@ collision geoms per agent, wall geoms) from those names; reading state is then a
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import mujoco
 import numpy as np
@@ -18,7 +17,7 @@ from dm_control import mjcf
 from scn_mujoco.arenas import Arena
 from scn_mujoco.constants import DT, GOAL_RADIUS, PHYSICS_TIMESTEP
 from scn_mujoco.errors import ConfigError, RobotContractError
-from scn_mujoco.robots import RobotSpec
+from scn_mujoco.robots import RobotSpec, compiled_alone
 
 # A colour per agent (RGBA); agent 0 first. Planner agents are re-coloured red by renderers.
 AGENT_COLOURS = np.array(
@@ -253,7 +252,7 @@ def _coloured_geoms(spec: RobotSpec, robot: mjcf.RootElement) -> list[mjcf.Eleme
     the robot, so ``<default>`` classes count (a dark heading marker coloured by its class was
     painted over, and hid the heading).
     """
-    model = _compiled_alone(spec)
+    model = compiled_alone(spec)
     geoms = robot.find_all("geom")
     ids = [model.geom(g.full_identifier).id for g in geoms]
     visual = [(model.geom_contype[k] == 0 and model.geom_conaffinity[k] == 0) or (
@@ -264,10 +263,3 @@ def _coloured_geoms(spec: RobotSpec, robot: mjcf.RootElement) -> list[mjcf.Eleme
                 if v and float(np.mean(model.geom_rgba[k, :3])) > 0.3]
     return [g for g, k in zip(geoms, ids, strict=True)
             if tuple(model.geom_rgba[k]) == _DEFAULT_RGBA and model.geom_matid[k] < 0]
-
-
-@functools.lru_cache(maxsize=32)
-def _compiled_alone(spec: RobotSpec) -> mujoco.MjModel:
-    """The robot compiled alone (its geoms' compiled contype, conaffinity, rgba, material)."""
-    root = spec.mjcf_model()
-    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())

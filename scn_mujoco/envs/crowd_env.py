@@ -51,7 +51,6 @@ from scn_mujoco.validation import split_names
 _ROBOT = np.array([0])
 
 
-
 class Learner(StraightToGoal):
     """A learning agent's nominal policy: its command is the action, so it only names the agent
     in recordings (``learner``, where ``straight`` mislabelled it) and gives it a velocity
