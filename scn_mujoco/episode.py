@@ -16,9 +16,11 @@ import numpy as np
 
 from scn_mujoco.arenas import Arena, make_arena
 from scn_mujoco.config import RunConfig
+from scn_mujoco.constants import ACTION_SPEED
 from scn_mujoco.controllers.base import Command, Observation, Policy
 from scn_mujoco.policies import agent_colours, make_policies, parse_policies, policy_role
 from scn_mujoco.robots import RobotSpec, check_fits, load_robot
+from scn_mujoco.robots import speed_note as robot_speed_note
 from scn_mujoco.scenarios import MIN_SEPARATION, Scenario, scenario_from_seed
 from scn_mujoco.sim import Simulator, StepResult, world_for
 from scn_mujoco.trajectory import Trajectory
@@ -193,6 +195,14 @@ def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
                              options=config.options, dt=config.dt, seed_globals=seed_globals)
     sim = _simulator(config, world, policies, scenario, names)
     return Episode(config, scenario, robots, names, world, policies, sim, seed_globals)
+
+
+def speed_note(episode: Episode) -> str | None:
+    """:func:`scn_mujoco.robots.speed_note` for ``episode``: a social-force agent asks for its
+    desired speed (capped at its v_max), every other policy for the planners' 1.2 m/s."""
+    wanted = [min(p.v0, p.v_max) if name == "sf" else ACTION_SPEED
+              for name, p in zip(episode.names, episode.scenario.sf_params, strict=True)]
+    return robot_speed_note(episode.robots, wanted)
 
 
 def run_episode(config: RunConfig, *, scenario: Scenario | None = None) -> Trajectory:

@@ -68,6 +68,10 @@ class RobotSpec:
         footprint_geoms: names of the collision geoms.
         digest: sha256 (hex) of the model as dm_control.mjcf writes it, assets included: two
             paths to one file share it, an edited file gets another (datasets record it).
+        top_speed: the least, over x and y, of the speed [m/s] one copy alone reaches after
+            ``SPEED_CHECK_TIME`` of a ``SPEED_CHECK_TARGET`` command driven the way the
+            controllers drive its actuator kind (:func:`_top_speed`; at most the target); None
+            where the dry run was skipped. Not part of the robot's identity (equality, hash).
     """
 
     name: str
@@ -79,6 +83,7 @@ class RobotSpec:
     footprint_radius: float
     footprint_geoms: tuple[str, ...]
     digest: str = ""
+    top_speed: float | None = dataclasses.field(default=None, compare=False)
 
     def mjcf_model(self) -> mjcf.RootElement:
         """A fresh MJCF element tree of the robot (one per attached copy), without world-wide
@@ -582,6 +587,7 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     )
     if dry_run:
         _dry_run(model, spec, where)
+        spec = dataclasses.replace(spec, top_speed=_top_speed(model, spec))
     return spec
 
 
@@ -693,6 +699,83 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
                 f" {axis} ({spec.actuator_kind} actuator, target {DRY_RUN_SPEED:g} m/s) moved it"
                 f" {travel:.3g} m (at least {DRY_RUN_MIN_TRAVEL:g} m needed); check the"
                 f" actuator's gear and force/ctrl range against the mass {spec.mass:.4g} kg")
+
+
+#: The speed check: how long a copy is driven [s] and at what target [m/s] (the social-force
+#: crowd's cap, above its desired speed of 1.6 and the planners' 1.2).
+SPEED_CHECK_TIME = 2.0
+SPEED_CHECK_TARGET = 1.7
+
+
+def _top_speed(model: mujoco.MjModel, spec: RobotSpec) -> float:
+    """The speed [m/s] one copy alone reaches after ``SPEED_CHECK_TIME`` of a
+    ``SPEED_CHECK_TARGET`` command along x, and along y: the smaller of the two, at most the
+    target.
+
+    The drive is the controllers' (:mod:`controllers.actuation`): velocity actuators get the
+    target, position actuators a reference advancing at it (offset by kv / kp times it), and
+    motors the deadbeat force M (v* - v) / h plus damping times v*, every h = 0.02 s. Control
+    and force ranges apply as in every episode, so a robot whose ranges cap it shows it here.
+
+    Args:
+        model: the robot compiled alone, after :func:`_dry_run` (timestep set).
+        spec: what :func:`load_robot` found.
+    """
+    target = SPEED_CHECK_TARGET
+    period = max(1, round(0.02 / PHYSICS_TIMESTEP))
+    reached = []
+    for jname in spec.joints[:2]:
+        jid = model.joint(jname).id
+        qadr, vadr = int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+        act = int(np.flatnonzero((model.actuator_trnid[:, 0] == jid)
+                                 & (model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)))[0])
+        gear = float(model.actuator_gear[act, 0])
+        gear = gear if abs(gear) > 1e-12 else 1.0
+        kp = float(model.actuator_gainprm[act, 0])
+        kv = -float(model.actuator_biasprm[act, 2])
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        inertia = spec.mass + float(model.dof_armature[vadr])
+        ref = float(data.qpos[qadr]) + (kv / kp * target if abs(kp) > 1e-12 else 0.0)
+        h = period * PHYSICS_TIMESTEP
+        for k in range(max(1, round(SPEED_CHECK_TIME / PHYSICS_TIMESTEP))):
+            if spec.actuator_kind == ACTUATOR_VELOCITY:
+                data.ctrl[act] = target / gear
+            elif spec.actuator_kind == ACTUATOR_POSITION:
+                ref += target * PHYSICS_TIMESTEP
+                data.ctrl[act] = ref / gear
+            elif k % period == 0:
+                force = inertia * (target - float(data.qvel[vadr])) / h
+                data.ctrl[act] = (force + float(model.dof_damping[vadr]) * target) / gear
+            mujoco.mj_step(model, data)
+        reached.append(float(data.qvel[vadr]))
+    speed = min(reached)
+    return float(min(max(speed, 0.0), target)) if np.isfinite(speed) else 0.0
+
+
+def speed_note(robots, wanted) -> str | None:
+    """A one-line note when a robot's actuators cap it below the speed the run asks of it, else
+    None; robots loaded without the dry run are not judged.
+
+    Args:
+        robots: RobotSpecs, one per agent (repeats allowed).
+        wanted: the speed [m/s] each agent's policy asks for, parallel to ``robots``.
+    """
+    asked: dict[str, float] = {}
+    named: dict[str, RobotSpec] = {}
+    for robot, speed in zip(robots, wanted, strict=True):
+        if robot.top_speed is not None:
+            asked[robot.digest] = max(asked.get(robot.digest, 0.0), float(speed))
+            named[robot.digest] = robot
+    slow = [(named[d], v) for d, v in asked.items() if named[d].top_speed < 0.95 * v]
+    if not slow:
+        return None
+    shown = "; ".join(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s under its"
+                      f" actuators' ranges, and its agents are asked for up to {v:.2f} m/s"
+                      for r, v in slow)
+    return (f"scn-mujoco: note: {shown} ({SPEED_CHECK_TIME:g} s of a {SPEED_CHECK_TARGET:g} m/s"
+            " command, alone): they will move slower than their policies ask (widen the"
+            " actuators' ctrlrange or forcerange to change this)")
 
 
 def check_fits(robot: RobotSpec, arena, min_separation: float) -> None:

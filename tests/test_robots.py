@@ -589,3 +589,39 @@ def test_a_menagerie_style_robot_with_mesh_and_texture_files_loads(tmp_path: Pat
     scan.file(str(path), (str(path),))
     assert sorted(scan.assets) == [str(tmp_path / "assets" / "body.stl"),
                                    str(tmp_path / "assets" / "skin.png")]
+
+
+def test_a_robot_its_actuators_cap_below_the_asked_speed_gets_a_note(tmp_path: Path,
+                                                                     capsys) -> None:
+    from scn_mujoco.robots import SPEED_CHECK_TARGET
+
+    capped = tmp_path / "capped.xml"  # a velocity actuator cannot ask for more than 0.3 m/s
+    capped.write_text(robot_xml(PLANAR + GEOM, actuators="".join(
+        f"<velocity joint='{j}' kv='500' ctrllimited='true' ctrlrange='-0.3 0.3'/>"
+        for j in ("jx", "jy")).join(("<actuator>", "</actuator>"))))
+    assert load_robot(capped).top_speed == pytest.approx(0.3, abs=2e-3)
+    weak = tmp_path / "weak.xml"  # 5 N against damping 20 on 10 kg: v = 0.25 (1 - e^(-2 t))
+    damped = PLANAR.replace('axis="1 0 0"/>', 'axis="1 0 0" damping="20"/>')
+    damped = damped.replace('axis="0 1 0"/>', 'axis="0 1 0" damping="20"/>')
+    weak.write_text(robot_xml(damped + GEOM, actuators="".join(
+        f"<motor joint='{j}' forcelimited='true' forcerange='-5 5'/>"
+        for j in ("jx", "jy")).join(("<actuator>", "</actuator>"))))
+    assert load_robot(weak).top_speed == pytest.approx(0.25 * (1 - np.exp(-4.0)), abs=3e-3)
+    for name in ROBOTS:  # the shipped robots reach the crowd's cap
+        assert load_robot(name).top_speed == pytest.approx(SPEED_CHECK_TARGET, abs=1e-3)
+    unjudged = load_robot(capped, dry_run=False)
+    assert unjudged.top_speed is None and unjudged == load_robot(capped)  # (not its identity)
+
+    base = ["run", "--agents", "3", "--max-steps", "2"]
+    assert main([*base, "--policy", "straight,sf,sf", "--robot", str(capped),
+                 "--out", str(tmp_path / "a")]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if "note" in x]
+    assert len(err) == 1 and "robot 'capped' reaches only 0.30 m/s" in err[0], err
+    assert "asked for up to 1.20 m/s" in err[0], err  # the planner's speed
+    assert main([*base, "--robot", str(weak), "--out", str(tmp_path / "b")]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if "note" in x]
+    sf_speed = max(min(p.v0, p.v_max) for p in scenario_from_seed(make_arena("atrium"), 3,
+                                                                   seed=0).sf_params)
+    assert len(err) == 1 and f"asked for up to {sf_speed:.2f} m/s" in err[0], err  # sf's v0
+    assert main([*base, "--out", str(tmp_path / "c")]) == 0  # the shipped robot: no note
+    assert "note" not in capsys.readouterr().err

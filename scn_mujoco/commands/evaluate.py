@@ -125,10 +125,20 @@ def handle(args: argparse.Namespace) -> int:
 
 
 def _note_robots(cfg) -> None:
-    """A note on stderr when the study's robots are not those its models were trained on."""
-    from scn_mujoco.robots import load_robot
+    """Notes on stderr when the study's robots are slower than its policies ask, or not those
+    its models were trained on."""
+    from scn_mujoco.constants import ACTION_SPEED
+    from scn_mujoco.controllers.social_force import SocialForceParams
+    from scn_mujoco.robots import load_robot, speed_note
     from scn_mujoco.training.checkpoint import robot_note
 
+    base = SocialForceParams()  # (a social-force crowd asks for its desired speed, others 1.2)
+    crowd = min(base.v0, base.v_max) if cfg.crowd == "sf" else ACTION_SPEED
+    # (agent #1 is a planner, and a crowd member in the all-crowd baseline)
+    slow = speed_note([load_robot(cfg.robot), load_robot(cfg.crowd_robot)],
+                      [max(ACTION_SPEED, crowd), crowd])
+    if slow:
+        print(slow, file=sys.stderr)
     models = [*(cfg.action_checkpoint(n) for n in (cfg.agents if cfg.uses_scn else ())),
               *(cfg.context_checkpoint(m) for m in cfg.context_sizes())]
     note = robot_note(models, [load_robot(cfg.robot), load_robot(cfg.crowd_robot)],

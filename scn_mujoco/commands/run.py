@@ -9,7 +9,7 @@ from pathlib import Path
 
 from scn_mujoco.arenas import ARENAS, make_arena
 from scn_mujoco.config import DEFAULT_AGENTS, RunConfig, policies_from_text
-from scn_mujoco.episode import Episode, build_episode
+from scn_mujoco.episode import Episode, build_episode, speed_note
 from scn_mujoco.errors import ConfigError, ScenarioError
 from scn_mujoco.io import write_json_atomic
 from scn_mujoco.metrics import episode_metrics
@@ -128,6 +128,9 @@ def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
             raise ConfigError(f"{', '.join(given)} {verb} the video: add --video PATH.mp4")
     video = video_options(args.size, args.fps, args.camera) if args.video else None
     episode = build_episode(config)  # (build_episode checks that the robots fit)
+    slow = speed_note(episode)
+    if slow:
+        print(slow, file=sys.stderr)
     model = _model_used(episode, digest=False)
     if model is not None:
         from scn_mujoco.training.checkpoint import robot_note
