@@ -532,3 +532,31 @@ def test_datasets_of_different_robots_get_a_note(tiny: Path, tmp_path: Path,
     err = capsys.readouterr().err
     assert ("note: these datasets were made with 2 different robots (disc, square); the model"
             " learns their mix") in err, err
+
+
+def test_overwrite_replaces_a_checkpoint_only_when_the_new_run_writes(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    from safetensors.numpy import load_file
+
+    from scn_mujoco.training.checkpoint import checkpoint_paths
+
+    out = tmp_path / "m.safetensors"
+    assert _train(tiny, out) == 0
+    files = checkpoint_paths(out)
+    before = {p: p.read_bytes() for p in files}
+    capsys.readouterr()
+    assert _train(tiny, out) == 2  # without --overwrite: refused, named
+    assert "--overwrite to replace it" in capsys.readouterr().err
+    assert _train(tiny, out, "--overwrite", "--resume") == 2
+    assert "give one of them" in capsys.readouterr().err
+    assert _train(tiny, out, "--overwrite", "--lr", "-1") == 2  # refused: nothing replaced
+    assert {p: p.read_bytes() for p in files} == before
+    assert _train(tiny, out, "--overwrite", "--seed", "5") == 0
+    meta = read_metadata(out)
+    assert meta["training"]["options"]["seed"] == 5  # the new run's, in all three files
+    assert all(p.read_bytes() != before[p] for p in files)
+    again = tmp_path / "again.safetensors"  # the same weights as a run into a fresh path
+    assert _train(tiny, again, "--seed", "5") == 0
+    replaced, fresh = load_file(str(out)), load_file(str(again))
+    assert replaced.keys() == fresh.keys()
+    assert all(np.array_equal(replaced[k], fresh[k]) for k in fresh)

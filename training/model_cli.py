@@ -93,6 +93,10 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                         "architecture without the action; see features.py)")
     t.add_argument("--resume", action="store_true",
                    help="continue the checkpoint at --out with its recorded options")
+    t.add_argument("--overwrite", action="store_true",
+                   help="start afresh where a checkpoint exists at --out: its three files"
+                        " (NAME.safetensors, NAME.json, NAME.optim.safetensors) are replaced when"
+                        " this run writes its first checkpoint, and stay as they are until then")
     t.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many optimizer steps in total (resumable mid-epoch)")
     t.add_argument("--save-every", type=float, default=DEFAULT_SAVE_EVERY_S, metavar="SECONDS",
@@ -317,13 +321,17 @@ def _check_train_args(args: argparse.Namespace) -> Path:
     if out.suffix != ".safetensors":
         raise ConfigError(f"--out must name a .safetensors file, got {out}")
     check_output_file(out, "--out")
-    if out.exists() and not args.resume:
-        raise ConfigError(f"{out} exists; pass --resume to continue it or choose another --out")
-    if not args.resume:  # a new checkpoint also writes NAME.json and NAME.optim.safetensors
+    if args.resume and args.overwrite:
+        raise ConfigError("--resume continues the checkpoint at --out and --overwrite replaces"
+                          " it: give one of them")
+    if out.exists() and not (args.resume or args.overwrite):
+        raise ConfigError(f"{out} exists; pass --resume to continue it, --overwrite to replace"
+                          " it, or choose another --out")
+    if not (args.resume or args.overwrite):  # a new checkpoint also writes its two side files
         for side in checkpoint_paths(out)[1:]:
             if side.exists() or side.is_symlink():
                 raise ConfigError(f"{side} exists and a new checkpoint at {out} would replace "
-                                  "it; move it away or choose another --out")
+                                  "it; pass --overwrite, move it away or choose another --out")
     if args.resume and not out.exists():
         raise ConfigError(f"--resume: no checkpoint at {out}")
     if args.max_steps is not None and args.max_steps < 1:
