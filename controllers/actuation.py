@@ -119,10 +119,17 @@ class ActuatorDriver:
         self._act64 = static.act64
         self._gear64 = static.gear64
 
-    def _set(self, agents: np.ndarray, cols: slice, values: np.ndarray) -> None:
+    def _set(self, agents: np.ndarray, cols: slice, values: np.ndarray, *,
+             joint_space: bool = False) -> None:
+        """Write ``values`` onto the actuators of ``agents``: joint forces (motors: the
+        actuator's force is the joint's over its gear) or, with ``joint_space``, joint
+        velocities or positions (velocity and position actuators act on the actuator length,
+        gear times the joint's coordinate, so their control is the value times the gear)."""
         acts = self.act[agents, cols]
         ok = acts >= 0
-        self.world.data.ctrl[acts[ok]] = (values / self.gear[agents, cols])[ok]
+        gear = self.gear[agents, cols]
+        ctrl = values * gear if joint_space else values / gear
+        self.world.data.ctrl[acts[ok]] = ctrl[ok]
 
     def apply_forces(self, agents: np.ndarray, force: np.ndarray, dt: float) -> None:
         """Planar forces (m, 2) [N] for ``agents``; hinge actuators get zero / hold."""
@@ -172,7 +179,8 @@ class ActuatorDriver:
         kinds = self.kinds[agents]
         vel = agents[kinds == ACTUATOR_VELOCITY]
         if len(vel):
-            self._set(vel, slice(0, 3), qdot_target[kinds == ACTUATOR_VELOCITY])
+            self._set(vel, slice(0, 3), qdot_target[kinds == ACTUATOR_VELOCITY],
+                      joint_space=True)
         self._tracked[agents] = kinds != ACTUATOR_VELOCITY
         self._any_tracked = bool(self._tracked.any())
 
@@ -215,7 +223,7 @@ class ActuatorDriver:
                 self._qref[sel[fresh]] = d.qpos[self.qpos[sel[fresh]]]
             # Held over the period, the reference is best at the period's midpoint.
             ctrl = self._qref[sel] + target[pos] * (h / 2 + self.kv_over_kp[sel])
-            self._set(sel, slice(0, 3), ctrl)
+            self._set(sel, slice(0, 3), ctrl, joint_space=True)
             self._qref[sel] += target[pos] * h
 
 

@@ -256,11 +256,12 @@ class BatchRunner:
             if explorer is not None:
                 explorer.override(k, live, pos, goals[live], arrived[live], v_next)
             v_next[arrived[live]] = 0.0  # arrived agents brake to rest and stay put
-            if velocity_actuated:
-                ctrl = v_next.reshape(len(live), -1)
-            else:
+            if velocity_actuated:  # (the actuator's length is gear x the joint's coordinate)
+                ctrl = v_next.reshape(len(live), -1) * self._gear
+            else:  # (a motor's force is the joint's over its gear)
                 ctrl = (mass[None, :, None] * (v_next - vel[live]) / dt).reshape(len(live), -1)
-            ctrl_full[:len(live), self._acts] = ctrl / self._gear
+                ctrl = ctrl / self._gear
+            ctrl_full[:len(live), self._acts] = ctrl
             keys = (arrived[live] @ self._bits).tolist()
             # Episodes with the same switches step one after another (they are independent).
             for j in sorted(range(len(live)), key=keys.__getitem__):

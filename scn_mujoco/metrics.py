@@ -181,6 +181,30 @@ def agent_metrics(traj: Trajectory, *, arrival: str | None = None,
     }
 
 
+def left_arena_steps(traj: Trajectory) -> np.ndarray:
+    """The first step at which each agent's base origin was outside the arena's wall outline
+    while under way, (n,) int (-1: never, or no outline recorded).
+
+    Walls are MuJoCo contacts, and a robot with very soft contact parameters (its geoms'
+    solref / solimp) can be pushed through one; the contact counts do not show that.
+    """
+    n = traj.n_agents
+    outline = np.asarray(traj.outline, dtype=float).reshape(-1, 2)
+    if len(outline) < 3:
+        return np.full(n, -1)
+    if not np.array_equal(outline[0], outline[-1]):
+        outline = np.vstack([outline, outline[:1]])
+    (x1, y1), (x2, y2) = outline[:-1].T, outline[1:].T
+    p = traj.positions.reshape(-1, 2)
+    px, py = p[:, :1], p[:, 1:]
+    straddle = (y1 > py) != (y2 > py)  # even-odd rule: crossings of a ray towards +x
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cross = px < x1 + (x2 - x1) * (py - y1) / np.where(y2 != y1, y2 - y1, 1.0)
+    inside = ((straddle & cross).sum(axis=1) % 2 == 1).reshape(traj.positions.shape[:2])
+    out = ~inside & _active_mask(traj)
+    return np.where(out.any(axis=0), out.argmax(axis=0), -1)
+
+
 def contact_events(rows: np.ndarray) -> int:
     """Contact events: runs of consecutive steps per pair."""
     if len(rows) == 0:
@@ -236,6 +260,7 @@ def episode_metrics(traj: Trajectory, *, arrival: str | None = None) -> dict[str
                 "max_penetration": float(traj.contacts[:, 3].max()) if len(traj.contacts) else 0.0,
             },
             "min_pairwise_distance": min_pair,
+            "left_arena_step": left_arena_steps(traj),
             "per_agent": {k: v for k, v in per.items()},
         }
     )

@@ -12,9 +12,11 @@ The contract (README, "Robot model contract"):
 :func:`load_robot` checks all of this on the MJCF (with dm_control.mjcf) and on the robot
 compiled alone, and raises :class:`RobotContractError` naming what is missing. It then gives the
 robot a **dry run** (:func:`_dry_run`): one copy, alone and free (no floor, no walls), is pushed
-along x and then along y for ``DRY_RUN_TIME`` the way the controllers drive its actuator kind;
-a robot whose physics diverges or warns, or that travels less than ``DRY_RUN_MIN_TRAVEL`` (zero
-gear, a huge mass for its force range, a tiny kv), is refused with the reason. Whether a robot
+along +x, -x, +y and -y for ``DRY_RUN_TIME`` the way the controllers drive its actuator kind;
+a robot whose physics diverges or warns, or that travels less than ``DRY_RUN_MIN_TRAVEL`` that
+way (zero gear, a huge mass for its force range, a one-sided range, a tiny kv), is refused with
+the reason. Then it is driven towards ``SPEED_CHECK_TARGET`` the same way, and the lowest speed
+reached is ``RobotSpec.top_speed`` (:func:`speed_note`). Whether a robot
 fits an arena (footprint versus start spacing, wall clearance of the starts and the corridor
 width) is :func:`check_fits`, called where the arena is known.
 
@@ -587,12 +589,12 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     )
     if dry_run:
         _dry_run(model, spec, where)
-        spec = dataclasses.replace(spec, top_speed=_top_speed(model, spec))
+        spec = dataclasses.replace(spec, top_speed=_top_speed(model, spec, where))
     return spec
 
 
-#: Length of each push of the dry run [s], its target speed [m/s] (motors: the force that gives
-#: this speed after the push, F = m v / T) and the least travel accepted per push [m].
+#: Length of each push of the dry run [s], its target speed [m/s] (driven as the controllers
+#: drive the actuator kind, :func:`_push`) and the least travel accepted per push [m].
 DRY_RUN_TIME = 1.0
 DRY_RUN_SPEED = 1.0
 DRY_RUN_MIN_TRAVEL = 0.1
@@ -640,8 +642,66 @@ def _planar_reach(model: mujoco.MjModel, data: mujoco.MjData, g: int, centre: np
     return float(np.linalg.norm(pos[:2] - centre)) + float(model.geom_rbound[g])
 
 
+#: The controllers' tracking period for motors and position actuators [s]
+#: (:class:`controllers.actuation.ActuatorDriver`).
+TRACKING_PERIOD = 0.02
+
+
+def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, seconds: float,
+          where: str, what: str) -> tuple[float, float]:
+    """Drive one copy alone along slide ``jname`` towards ``target`` [m/s] for ``seconds``, the
+    way the controllers drive its actuator kind; return its travel [m] and final speed [m/s].
+
+    Velocity actuators get the target (times the gear: they act on the actuator's length,
+    gear x the joint's coordinate), position actuators a reference advancing at it (offset by
+    kv / kp times it, so their damping pulls towards it), motors the deadbeat force
+    M (v* - v) / h plus the joint's damping times v*, every h = ``TRACKING_PERIOD`` (over the
+    gear). Control and force ranges apply as in every episode.
+
+    Raises:
+        RobotContractError: the physics warned or diverged (``what`` names the push).
+    """
+    jid = model.joint(jname).id
+    qadr, vadr = int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+    act = int(np.flatnonzero((model.actuator_trnid[:, 0] == jid)
+                             & (model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)))[0])
+    gear = float(model.actuator_gear[act, 0])
+    gear = gear if abs(gear) > 1e-12 else 1.0  # as the controllers do: gear 0 stays 0
+    kp = float(model.actuator_gainprm[act, 0])
+    kv = -float(model.actuator_biasprm[act, 2])
+    period = max(1, round(TRACKING_PERIOD / PHYSICS_TIMESTEP))
+    h = period * PHYSICS_TIMESTEP
+    inertia = spec.mass + float(model.dof_armature[vadr])
+    damping = float(model.dof_damping[vadr])
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    q0 = float(data.qpos[qadr])
+    ref = q0 + (kv / kp * target if abs(kp) > 1e-12 else 0.0)
+    for k in range(max(1, round(seconds / PHYSICS_TIMESTEP))):
+        if spec.actuator_kind == ACTUATOR_VELOCITY:
+            data.ctrl[act] = target * gear
+        elif spec.actuator_kind == ACTUATOR_POSITION:
+            ref += target * PHYSICS_TIMESTEP
+            data.ctrl[act] = ref * gear
+        elif k % period == 0:
+            force = inertia * (target - float(data.qvel[vadr])) / h + damping * target
+            data.ctrl[act] = force / gear
+        mujoco.mj_step(model, data)
+        warned = warning_names(data)
+        if warned or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
+            shown = ", ".join(warned) if warned else "a non-finite state"
+            message = last_warning_message()
+            shown += f" ({name_dofs(data, message)})" if message else ""
+            raise RobotContractError(
+                f"{where}: fails the dry run: {what} gave {shown} after"
+                f" {(k + 1) * PHYSICS_TIMESTEP:.2f} s (unstable physics: check gear, kv/kp,"
+                " damping, masses)")
+    return float(data.qpos[qadr] - q0), float(data.qvel[vadr])
+
+
 def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
-    """Push the robot compiled alone along x, then y; raise RobotContractError if it cannot move.
+    """Push the robot compiled alone along +x, -x, +y and -y; raise RobotContractError if it
+    is unstable or cannot move that way.
 
     Args:
         model: the robot compiled alone (its timestep is set to the project's physics timestep).
@@ -654,51 +714,25 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
                                  f"{float(model.dof_damping[dof]):g} (it feeds energy into the "
                                  "motion)")
     model.opt.timestep = PHYSICS_TIMESTEP
-    steps = max(1, round(DRY_RUN_TIME / PHYSICS_TIMESTEP))
     for axis, jname in zip("xy", spec.joints[:2], strict=True):
-        jid = model.joint(jname).id
-        qadr, vadr = model.jnt_qposadr[jid], model.jnt_dofadr[jid]
-        acts = np.flatnonzero((model.actuator_trnid[:, 0] == jid)
-                              & (model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)))
-        act = int(acts[0])
-        gear = float(model.actuator_gear[act, 0])
-        gear = gear if abs(gear) > 1e-12 else 1.0  # as the controllers do: gear 0 stays 0
-        kp = float(model.actuator_gainprm[act, 0])
-        kv = -float(model.actuator_biasprm[act, 2])
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        q0 = float(data.qpos[qadr])
-        for k in range(steps):
-            t = (k + 1) * PHYSICS_TIMESTEP
-            if spec.actuator_kind == ACTUATOR_MOTOR:
-                data.ctrl[act] = spec.mass * DRY_RUN_SPEED / DRY_RUN_TIME / gear
-            elif spec.actuator_kind == ACTUATOR_VELOCITY:
-                data.ctrl[act] = DRY_RUN_SPEED / gear
-            else:  # position: a reference moving at the target speed, with the kv offset
-                lead = kv / kp * DRY_RUN_SPEED if abs(kp) > 1e-12 else 0.0
-                data.ctrl[act] = (q0 + DRY_RUN_SPEED * t + lead) / gear
-            mujoco.mj_step(model, data)
-            state = np.concatenate([data.qpos, data.qvel])
-            warned = warning_names(data)
-            if not np.all(np.isfinite(state)) or warned:
-                what = ", ".join(warned) if warned else "a non-finite state"
-                message = last_warning_message()
-                what += f" ({name_dofs(data, message)})" if message else ""
+        for sign in (1.0, -1.0):
+            way = f"{'+' if sign > 0 else '-'}{axis}"
+            what = f"pushing it along {way}"
+            travel, speed = _push(model, spec, jname, sign * DRY_RUN_SPEED, DRY_RUN_TIME,
+                                  where, what)
+            if abs(travel) > DRY_RUN_MAX_TRAVEL or abs(speed) > DRY_RUN_MAX_TRAVEL:
                 raise RobotContractError(
-                    f"{where}: fails the dry run: pushing it along {axis} gave {what} after"
-                    f" {t:.2f} s (unstable physics: check gear, kv/kp, damping, masses)")
-        travel = float(data.qpos[qadr] - q0)
-        speed = float(data.qvel[vadr])
-        if abs(travel) > DRY_RUN_MAX_TRAVEL or abs(speed) > DRY_RUN_MAX_TRAVEL:
-            raise RobotContractError(
-                f"{where}: fails the dry run: a {DRY_RUN_SPEED:g} m/s push along {axis} sent it"
-                f" {travel:.3g} m at {speed:.3g} m/s in {DRY_RUN_TIME:g} s (unstable actuation)")
-        if travel < DRY_RUN_MIN_TRAVEL:
-            raise RobotContractError(
-                f"{where}: fails the dry run: it cannot move: a {DRY_RUN_TIME:g} s push along"
-                f" {axis} ({spec.actuator_kind} actuator, target {DRY_RUN_SPEED:g} m/s) moved it"
-                f" {travel:.3g} m (at least {DRY_RUN_MIN_TRAVEL:g} m needed); check the"
-                f" actuator's gear and force/ctrl range against the mass {spec.mass:.4g} kg")
+                    f"{where}: fails the dry run: a {DRY_RUN_SPEED:g} m/s push along {way} sent"
+                    f" it {travel:.3g} m at {speed:.3g} m/s in {DRY_RUN_TIME:g} s (unstable"
+                    " actuation: check gear, kv/kp, damping, masses)")
+            if sign * travel < DRY_RUN_MIN_TRAVEL:
+                raise RobotContractError(
+                    f"{where}: fails the dry run: it cannot move: a {DRY_RUN_TIME:g} s push"
+                    f" along {way} ({spec.actuator_kind} actuator, target {DRY_RUN_SPEED:g} m/s)"
+                    f" moved it {travel:.3g} m (at least {DRY_RUN_MIN_TRAVEL:g} m that way"
+                    " needed); check the actuator's gear and its force/ctrl range (both signs)"
+                    f" against the mass {spec.mass:.4g} kg and the joint's damping and"
+                    " frictionloss")
 
 
 #: The speed check: how long a copy is driven [s] and at what target [m/s] (the social-force
@@ -707,50 +741,25 @@ SPEED_CHECK_TIME = 2.0
 SPEED_CHECK_TARGET = 1.7
 
 
-def _top_speed(model: mujoco.MjModel, spec: RobotSpec) -> float:
+def _top_speed(model: mujoco.MjModel, spec: RobotSpec, where: str) -> float:
     """The speed [m/s] one copy alone reaches after ``SPEED_CHECK_TIME`` of a
-    ``SPEED_CHECK_TARGET`` command along x, and along y: the smaller of the two, at most the
-    target.
-
-    The drive is the controllers' (:mod:`controllers.actuation`): velocity actuators get the
-    target, position actuators a reference advancing at it (offset by kv / kp times it), and
-    motors the deadbeat force M (v* - v) / h plus damping times v*, every h = 0.02 s. Control
-    and force ranges apply as in every episode, so a robot whose ranges cap it shows it here.
+    ``SPEED_CHECK_TARGET`` command along +x, -x, +y and -y (:func:`_push`): the least of the
+    four, at most the target. Control and force ranges apply as in every episode, so a robot
+    whose ranges cap it shows it here.
 
     Args:
         model: the robot compiled alone, after :func:`_dry_run` (timestep set).
         spec: what :func:`load_robot` found.
+        where: "robot file PATH", the start of every message.
     """
-    target = SPEED_CHECK_TARGET
-    period = max(1, round(0.02 / PHYSICS_TIMESTEP))
     reached = []
-    for jname in spec.joints[:2]:
-        jid = model.joint(jname).id
-        qadr, vadr = int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
-        act = int(np.flatnonzero((model.actuator_trnid[:, 0] == jid)
-                                 & (model.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT)))[0])
-        gear = float(model.actuator_gear[act, 0])
-        gear = gear if abs(gear) > 1e-12 else 1.0
-        kp = float(model.actuator_gainprm[act, 0])
-        kv = -float(model.actuator_biasprm[act, 2])
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        inertia = spec.mass + float(model.dof_armature[vadr])
-        ref = float(data.qpos[qadr]) + (kv / kp * target if abs(kp) > 1e-12 else 0.0)
-        h = period * PHYSICS_TIMESTEP
-        for k in range(max(1, round(SPEED_CHECK_TIME / PHYSICS_TIMESTEP))):
-            if spec.actuator_kind == ACTUATOR_VELOCITY:
-                data.ctrl[act] = target / gear
-            elif spec.actuator_kind == ACTUATOR_POSITION:
-                ref += target * PHYSICS_TIMESTEP
-                data.ctrl[act] = ref / gear
-            elif k % period == 0:
-                force = inertia * (target - float(data.qvel[vadr])) / h
-                data.ctrl[act] = (force + float(model.dof_damping[vadr]) * target) / gear
-            mujoco.mj_step(model, data)
-        reached.append(float(data.qvel[vadr]))
-    speed = min(reached)
-    return float(min(max(speed, 0.0), target)) if np.isfinite(speed) else 0.0
+    for axis, jname in zip("xy", spec.joints[:2], strict=True):
+        for sign in (1.0, -1.0):
+            what = f"the speed check along {'+' if sign > 0 else '-'}{axis}"
+            _, speed = _push(model, spec, jname, sign * SPEED_CHECK_TARGET, SPEED_CHECK_TIME,
+                             where, what)
+            reached.append(sign * speed)
+    return float(min(max(min(reached), 0.0), SPEED_CHECK_TARGET))
 
 
 def speed_note(robots, wanted) -> str | None:

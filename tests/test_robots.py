@@ -625,3 +625,85 @@ def test_a_robot_its_actuators_cap_below_the_asked_speed_gets_a_note(tmp_path: P
     assert len(err) == 1 and f"asked for up to {sf_speed:.2f} m/s" in err[0], err  # sf's v0
     assert main([*base, "--out", str(tmp_path / "c")]) == 0  # the shipped robot: no note
     assert "note" not in capsys.readouterr().err
+
+
+GEARED = {  # (gear g, gains) pairs that are one robot: the joint sees g^2 x the gains
+    "velocity": ("<velocity joint='{j}' kv='200'/>", "<velocity joint='{j}' kv='50' gear='2'/>"),
+    "position": ("<position joint='{j}' kp='1500' kv='200'/>",
+                 "<position joint='{j}' kp='375' kv='50' gear='2'/>"),
+    "motor": ("<motor joint='{j}'/>", "<motor joint='{j}' gear='10'/>"),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(GEARED))
+def test_a_geared_actuator_drives_its_robot_as_the_same_robot_without_gear(
+        kind: str, tmp_path: Path) -> None:
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import run_episode
+
+    runs = []
+    for k, act in enumerate(GEARED[kind]):
+        path = tmp_path / f"r{k}.xml"
+        path.write_text(robot_xml(PLANAR + GEOM, actuators="".join(
+            act.format(j=j) for j in ("jx", "jy")).join(("<actuator>", "</actuator>"))))
+        assert load_robot(path).top_speed == pytest.approx(1.7, abs=1e-3)
+        runs.append(run_episode(RunConfig(n_agents=3, policies="straight,sf,sf", seed=1,
+                                          robot=str(path), crowd_robot=str(path),
+                                          max_steps=30)))
+    plain, geared = runs
+    np.testing.assert_allclose(geared.positions, plain.positions, atol=1e-6)
+    speed = np.linalg.norm(np.diff(plain.positions[:12, 0], axis=0), axis=1) / 0.2
+    assert np.median(speed[2:]) == pytest.approx(1.2, abs=0.01)  # the straight agent's speed
+    if kind == "position":  # (the dataset generator drives motors and velocity actuators)
+        return
+    from scn_mujoco.batch import run_social_force_batch
+
+    scenario = scenario_from_seed(make_arena("atrium"), 3, seed=2)
+    plain, geared = (run_social_force_batch([scenario], load_robot(tmp_path / f"r{k}.xml"),
+                                            max_steps=30)[0] for k in range(2))
+    np.testing.assert_allclose(geared.positions, plain.positions, atol=1e-6)
+
+
+def test_a_robot_that_cannot_push_one_way_is_refused_and_damping_is_driven_through(
+        tmp_path: Path) -> None:
+    one_sided = tmp_path / "one_sided.xml"  # a motor range of 0..2000 N: no push towards -x
+    one_sided.write_text(robot_xml(PLANAR + GEOM, actuators="".join(
+        f"<motor joint='{j}' ctrlrange='0 2000'/>" for j in ("jx", "jy")).join(
+            ("<actuator>", "</actuator>"))))
+    with pytest.raises(RobotContractError, match=r"push along -x .* moved it 0 m"):
+        load_robot(one_sided)
+    damped = tmp_path / "damped.xml"  # the controllers feed the damping forward: 1.2 m/s
+    body = PLANAR.replace('axis="1 0 0"/>', 'axis="1 0 0" damping="300"/>')
+    damped.write_text(robot_xml(body.replace('axis="0 1 0"/>', 'axis="0 1 0" damping="300"/>')
+                                + GEOM))
+    assert load_robot(damped).top_speed == pytest.approx(1.7, abs=1e-3)
+
+
+def test_a_robot_pushed_through_a_wall_is_reported_as_having_left_the_arena(
+        tmp_path: Path) -> None:
+    from scn_mujoco import PlanarVelocity
+    from scn_mujoco.config import RunConfig
+    from scn_mujoco.episode import build_episode
+    from scn_mujoco.metrics import episode_metrics, left_arena_steps
+
+    soft = tmp_path / "soft.xml"  # contacts so soft that a 2 m/s push goes through the wall
+    soft.write_text(robot_xml(PLANAR + GEOM.replace(
+        "/>", ' solref="0.5 1" solimp="0.0001 0.001 0.5" priority="5"/>'), actuators="".join(
+            f"<velocity joint='{j}' kv='600'/>" for j in ("jx", "jy")).join(
+                ("<actuator>", "</actuator>"))))
+    found = {}
+    for name, robot in (("soft", str(soft)), ("disc", "disc")):
+        episode = build_episode(RunConfig(n_agents=3, policies="straight,sf,sf", seed=1,
+                                          robot=robot, max_steps=40))
+        episode.reset()
+        ram = PlanarVelocity(np.array([[2.0, 0.0, 0.0]]))  # +x in the world, into the wall
+        while not (episode.done or episode.truncated):
+            episode.step({0: ram})
+        traj = episode.trajectory()
+        found[name] = left_arena_steps(traj)
+        outside = np.linalg.norm(traj.positions[:, 0], axis=1) > 4.0  # the atrium's wall
+        first = int(np.argmax(outside)) if outside.any() else -1
+        assert found[name][0] == first  # (the atrium's outline is a polygon of 128 sides)
+        assert episode_metrics(traj)["left_arena_step"] == found[name].tolist()
+    assert found["soft"][0] > 0 and found["disc"][0] == -1
+    assert (found["soft"][1:] == -1).all()

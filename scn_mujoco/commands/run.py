@@ -234,6 +234,11 @@ def print_summary(traj: Trajectory, metrics: dict, out: Path, extra: list) -> No
            if metrics.get("min_pairwise_distance") is not None else " one agent")
     )
     print("time to destination [s]: " + ", ".join("-" if t is None else f"{t:.1f}" for t in ttd))
+    left = [(i, k) for i, k in enumerate(metrics.get("left_arena_step", [])) if k >= 0]
+    if left:
+        print("left the arena through a wall: " + ", ".join(
+            f"agent {i} at step {k}" for i, k in left) + " (its robot's contacts are too soft to"
+            " hold it: check the geoms' solref/solimp)")
     print(f"wrote {out / 'trajectory.npz'}, {out / 'metrics.json'}"
           + "".join(f", {p}" for p in extra), file=sys.stdout)
 
