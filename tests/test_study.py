@@ -182,21 +182,26 @@ def test_report_matches_a_scipy_recomputation_from_the_trajectories(
     results = [_trajectories(p) for p in _runs(study)]
     models = {m: load_checkpoint(checkpoints / f"scn_n{m}_context.safetensors")[0]
               for m in (N - 1, N)}
-    ttd, ent = {}, {}
+    ttd, ent, underway = {}, {}, {}
     for c in conditions(PLANNERS):
         agents = measured_agents(c.role, N)
         m = c.scene_size(N)
-        rows_t, rows_e = [], []
+        rows_t, rows_e, rows_u = [], [], []
         for r in results:
             tr = r[c.key]
             a = tr.arrival_steps[agents]
             rows_t.append(np.where(a >= 0, a * tr.dt, np.nan))
             h = entropy_samples(tr, agents, models[m], MAX_STEPS + 1)
+            # the window's samples of the agents still under way, from the model directly
+            moving = [h[row, T] for row, step in enumerate(a) for T in range(25, 32)
+                      if step < 0 or T < step]
+            rows_u.append(np.mean(moving) if moving else np.nan)
             for row, step in enumerate(a):
                 if step >= 0:
                     h[row, max(step, 3):] = 0.0  # the arrival rule of every condition
             rows_e.append(h.mean(axis=0))
         ttd[c.key], ent[c.key] = np.array(rows_t), np.array(rows_e)
+        underway[c.key] = np.array(rows_u)
         e = cell["experiments"][c.name(N)]
         got = np.array([np.nan if v is None else v for v in e["ttd_scenario_mean"]])
         np.testing.assert_allclose(got, ttd[c.key].mean(axis=1), rtol=1e-12)
@@ -253,6 +258,19 @@ def test_report_matches_a_scipy_recomputation_from_the_trajectories(
         assert w["mean_diff"] == pytest.approx((wa - wb).mean(), abs=1e-6)
         ref = _p_or_none(sps.wilcoxon, wa, wb) if np.any(wa != wb) else None
         assert w["p_wilcoxon"] == pytest.approx(ref), key
+        ua, ub = underway[ka], underway[kb]  # arrived agents left out, not counted as 0
+        ok = np.isfinite(ua) & np.isfinite(ub)
+        u = e["window_underway"]
+        assert u["steps"] == [25, 31] and u["n_pairs"] == int(ok.sum()), key
+        if ok.any():
+            assert u["mean_diff"] == pytest.approx((ua[ok] - ub[ok]).mean(), abs=1e-6), key
+            ref = (_p_or_none(sps.wilcoxon, ua[ok], ub[ok])
+                   if np.any(np.abs(ua[ok] - ub[ok]) > 1e-9) else None)
+            assert u["p_wilcoxon"] == pytest.approx(ref, abs=1e-6), key
+        arrivals = [np.where(np.isfinite(t.ravel()), np.rint(t.ravel() / 0.2), np.inf)
+                    for t in (ttd[ka], ttd[kb])]
+        share = [1 - np.mean([[T < s for T in range(25, 32)] for s in st]) for st in arrivals]
+        assert e["arrived_share"] == pytest.approx(share), key
     assert paired >= 3  # the TTD tests were exercised on real pairs
     with np.load(study / "samples.npz") as z:
         for c in conditions(PLANNERS):
@@ -664,3 +682,35 @@ def test_the_committed_studies_rules_script_agrees_with_a_fresh_report(study: Pa
         assert r["full"]["censored"]["mean_diff"] == pytest.approx(
             committed["censored"]["mean_diff"])
     assert "Verdicts that change under the current rules: 0 of" in module.markdown(rows, [])
+
+
+def test_the_underway_entropy_script_agrees_with_a_fresh_report(study: Path) -> None:
+    """scripts/underway_entropy.py recovers the under-way window test from samples.npz alone;
+    on a study reported by this code, it is the report's ``window_underway``."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "underway_entropy.py"
+    spec = importlib.util.spec_from_file_location("underway_entropy", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows, checked = module.study_rows(study)
+    report = json.loads((study / "report.json").read_text())
+    assert checked == sum(len(by_n) for by_n in report["cells"].values()) * 6 * SCENARIOS * 7
+    for r in rows:
+        cell = report["cells"][r["arrival"]][r["n"]]
+        names = cell["names"]
+        key = {"SCN": "scn", "STRAIGHT": "straight"}[r["planner"]]
+        for which, a, b in (("full", f"agent:{key}", "full"),
+                            ("reduced", f"playback:{key}", "reduced")):
+            committed = cell["comparisons"][f"{names[a]} vs {names[b]}"]["entropy"]
+            assert r[which]["mean_diff"] == pytest.approx(
+                committed["window_underway"]["mean_diff"], abs=1e-6), (r, which)
+            assert r[which]["arrived_share"] == pytest.approx(committed["arrived_share"])
+    ent = np.zeros((1, 40))  # two agents, both arrived at step 26: mean 0 from step 26 on
+    ent[0, 3:26] = 1.0
+    ttd = np.array([[26 * 0.2, 26 * 0.2]])
+    assert module.check_zeros(ent, ttd, 0.2) == 7
+    with pytest.raises(ValueError, match="do not vanish exactly"):
+        module.check_zeros(ent, ttd - 0.2, 0.2)  # arrival steps one early
+    with pytest.raises(ValueError, match="do not vanish exactly"):
+        module.check_zeros(ent, ttd + 0.2, 0.2)  # one late

@@ -184,7 +184,8 @@ def analyse_cell(
             limit = (a["entropy"].shape[1] - 1) * DT
             entry["ttd"] = ttd_comparison(a["ttd"], b["ttd"], limit=limit)
         if c["entropy"]:
-            entry["entropy"] = entropy_comparison(a["entropy"], b["entropy"])
+            entry["entropy"] = entropy_comparison(a["entropy"], b["entropy"],
+                                                  ttd=(a["ttd"], b["ttd"]), dt=DT)
         comparisons[f"{names[c['a']]} vs {names[c['b']]}"] = entry
     return {"scenarios": len(rows), "arrival": arrival, "n": n,
             "names": names, "experiments": experiments, "comparisons": comparisons,

@@ -64,6 +64,11 @@ DEFINITIONS = {
                            f" < {ALPHA}",
     "window_test": f"pre-registered: mean entropy over steps {WINDOW[0]}-{WINDOW[1]} per"
                    " scenario, paired tests as above",
+    "window_underway": "secondary: the mean over the window's (agent, step) samples in which"
+                       " the agent is still under way (arrived agents left out rather than"
+                       " counted as 0; exact from the per-scenario means, since an arrived"
+                       " agent's entropy is 0); arrived_share: the share of the window's"
+                       " agent-steps at which the agent had arrived, a and b",
 }
 
 
@@ -85,6 +90,14 @@ def _ci(t: Mapping[str, Any], digits: int = 2) -> str:
     ci = t.get("ci95")
     d = _fmt(t.get("mean_diff"), digits)
     return f"{d} [{_fmt(ci[0], digits)}, {_fmt(ci[1], digits)}]" if ci else d
+
+
+def _underway(e: Mapping[str, Any]) -> str:
+    """The entropy table's under-way cell: difference, p and the arrived shares, or "-"."""
+    u, share = e.get("window_underway"), e.get("arrived_share")
+    if not u or not share:
+        return "-"
+    return (f"{_ci(u, 3)}, {_p(u.get('p_wilcoxon'))} ({share[0]:.0%} / {share[1]:.0%})")
 
 
 def _below(t: Mapping[str, Any], key: str) -> bool:
@@ -175,6 +188,12 @@ def cell_claims(cell: Mapping[str, Any], planners: tuple[PlannerSpec, ...]) -> d
                          f" {_direction(ws, 'lower', 'higher')}, {_ci(ws, 3)} nats, p ="
                          f" {_p(ws['p_wilcoxon'])}, playbacks {_direction(wsp, 'lower', 'higher')},"
                          f" {_ci(wsp, 3)}, p = {_p(wsp['p_wilcoxon'])}")
+            u_full = comps[f"{a} vs {full}"]["entropy"].get("window_underway")
+            u_red = comps[f"{pb} vs {red}"]["entropy"].get("window_underway")
+            if u_full and u_red:  # (a secondary measure: the verdict is the window test's)
+                text += (f"; over the agents still under way only (arrived agents left out, not"
+                         f" counted as 0): {_ci(u_full, 3)} nats, p = {_p(u_full['p_wilcoxon'])};"
+                         f" {_ci(u_red, 3)} nats, p = {_p(u_red['p_wilcoxon'])}")
             text += ")"
         out[p.label] = {"ttd": ttd, "entropy": {"verdict": ent_v, "text": text}}
     return out
@@ -246,7 +265,8 @@ def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
     lines += ["", f"### Entropy tests (window {WINDOW[0]}-{WINDOW[1]}; per step with"
               " Benjamini-Hochberg correction)", "",
               "| a vs b | kind | window diff [nats] [95 % CI] | Wilcoxon p | paired t p |"
-              " Welch p | steps significantly lower (BH) |", "|---|---|---|---|---|---|---|"]
+              " Welch p | steps significantly lower (BH) | under way only: diff, Wilcoxon p"
+              " (arrived share a / b) |", "|---|---|---|---|---|---|---|---|"]
     for key, c in comps.items():
         e = c.get("entropy")
         if not e:
@@ -256,7 +276,7 @@ def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
         lines.append(f"| {key} | {c['kind']} | {_ci(w, 3) if w else '-'} |"
                      f" {_p(w.get('p_wilcoxon'))} | {_p(w.get('p_ttest_rel'))} |"
                      f" {_p(w.get('p_welch'))} | {len(low)}{': ' + _steps(low) if low else ''}"
-                     f" (different: {len(e['significant_steps'])}) |")
+                     f" (different: {len(e['significant_steps'])}) | {_underway(e)} |")
     lines += ["", "### Social-navigation metrics (mean over agents #2..#n and scenarios)", "",
               "| experiment | " + " | ".join(c[1] for c in _METRIC_COLUMNS) + " |",
               "|---|" + "---|" * len(_METRIC_COLUMNS)]

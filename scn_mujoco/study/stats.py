@@ -229,11 +229,54 @@ def window_mean(per_scenario: np.ndarray, window: tuple[int, int] = WINDOW) -> n
     return x[:, lo: hi + 1].mean(axis=1)
 
 
-def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray) -> dict[str, Any]:
+def underway(ttd: np.ndarray, dt: float, window: tuple[int, int] = WINDOW) -> np.ndarray:
+    """Which agents are under way at each step of ``window``: (S, A, W) bool.
+
+    Args:
+        ttd: (S, A) times to destination [s] (arrival step x ``dt``; NaN: did not arrive).
+        dt: the control step [s].
+    """
+    t = np.asarray(ttd, dtype=float)
+    arrival = np.where(np.isfinite(t), np.rint(t / dt), np.inf)  # (its entropy is 0 from here)
+    steps = np.arange(window[0], window[1] + 1)
+    return arrival[:, :, None] > steps[None, None, :]
+
+
+def underway_window_mean(per_scenario: np.ndarray, ttd: np.ndarray, dt: float,
+                         window: tuple[int, int] = WINDOW) -> np.ndarray:
+    """Mean entropy over the (agent, step) samples of ``window`` in which the agent is still
+    under way, per scenario, (S,) [nats]; NaN where every agent had arrived.
+
+    An arrived agent's entropy is exactly 0 (:mod:`scn_mujoco.study.entropy`), so the sum over
+    the agents under way at step T is A times the per-scenario mean over all A agents: the
+    under-way mean follows from the per-scenario means and the arrival steps alone.
+
+    Args:
+        per_scenario: (S, t_max) per-scenario mean entropies over the A measured agents.
+        ttd: (S, A) their times to destination [s] (NaN: did not arrive).
+        dt: the control step [s].
+    """
+    x = np.asarray(per_scenario, dtype=float)
+    lo, hi = window
+    if x.shape[1] <= hi:
+        return np.full(x.shape[0], np.nan)
+    count = underway(ttd, dt, window).sum(axis=(1, 2))
+    total = np.asarray(ttd).shape[1] * x[:, lo: hi + 1].sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray, ttd: tuple[np.ndarray, np.ndarray]
+                       | None = None, dt: float | None = None) -> dict[str, Any]:
     """Per-step and window tests of per-scenario entropies of condition a against b.
 
     Args:
         ent_a, ent_b: (S, t_max) per-scenario mean entropies [nats] (NaN = no sample).
+        ttd: optional (S, A) times to destination [s] of a's and b's measured agents, with
+            ``dt``: adds ``window_underway``, the window test on the agents still under way
+            (:func:`underway_window_mean`), and ``arrived_share`` (of the window's agent-steps
+            at which the agent had arrived, a and b).
+        dt: the control step [s] (with ``ttd``).
 
     Returns:
         ``steps`` (tested steps), per step ``mean_a``, ``mean_b``, ``p_wilcoxon``,
@@ -241,7 +284,8 @@ def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray) -> dict[str, Any]:
         ``p_welch_bh`` (corrected, see the module docstring); ``significant_steps`` (BH-corrected
         Wilcoxon p < alpha), ``significant_lower_steps`` (of those, a below b),
         ``window`` (:func:`paired_tests` of the mean over :data:`WINDOW`, or None when the time
-        axis is shorter), ``correction``, ``alpha``.
+        axis is shorter), ``correction``, ``alpha``; with ``ttd``, ``window_underway`` and
+        ``arrived_share`` (None when the time axis is shorter).
     """
     a = np.asarray(ent_a, dtype=float)
     b = np.asarray(ent_b, dtype=float)
@@ -262,8 +306,17 @@ def entropy_comparison(ent_a: np.ndarray, ent_b: np.ndarray) -> dict[str, Any]:
     window = None
     if t_len > WINDOW[1]:
         window = {"steps": list(WINDOW), **paired_tests(window_mean(a), window_mean(b))}
-    return {"steps": steps, **per, "significant_steps": sig, "significant_lower_steps": lower,
-            "window": window, "correction": CORRECTION, "alpha": ALPHA}
+    out = {"steps": steps, **per, "significant_steps": sig, "significant_lower_steps": lower,
+           "window": window, "correction": CORRECTION, "alpha": ALPHA}
+    if ttd is not None:
+        if dt is None:
+            raise ValueError("entropy_comparison: ttd needs dt")
+        out["window_underway"] = out["arrived_share"] = None
+        if t_len > WINDOW[1]:
+            out["window_underway"] = {"steps": list(WINDOW), **paired_tests(
+                underway_window_mean(a, ttd[0], dt), underway_window_mean(b, ttd[1], dt))}
+            out["arrived_share"] = [float(1.0 - underway(t, dt).mean()) for t in ttd]
+    return out
 
 
 def _nanmean(x: np.ndarray) -> float | None:
