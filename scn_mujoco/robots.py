@@ -444,6 +444,10 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     tags: dict[str, list[str]] = {}  # joint -> the kinds of the actuators on it, in order
     joint_names = [j.name for j in root.find_all("joint") if j.name]
     for act in root.actuator.all_children():
+        if getattr(act, "jointinparent", None) is not None:  # (the controllers read joint=)
+            raise RobotContractError(
+                f"{where}: a <{act.tag}> actuator uses jointinparent=; write joint= instead"
+                " (for slides and hinges the two are the same transmission)")
         joint = act.joint
         jname = joint.name if isinstance(joint, mjcf.Element) else joint
         if jname is not None and jname not in joint_names:

@@ -55,6 +55,11 @@ BROKEN = {
         r"a <motor> actuator drives joint 'jyy', which the model does not have \(its joints:"
         r" jx, jy, jz\)",
     ),
+    "jointinparent": (
+        robot_xml(PLANAR + GEOM, actuators="<actuator><velocity jointinparent='jx' kv='600'/>"
+                                           "<velocity jointinparent='jy' kv='600'/></actuator>"),
+        r"a <velocity> actuator uses jointinparent=; write joint= instead",
+    ),
     "two_actuators_on_a_slide": (  # (the first was left at ctrl 0, braking the robot)
         robot_xml(PLANAR + GEOM, actuators="<actuator><motor joint='jx'/><motor joint='jy'/>"
                                            "<velocity joint='jx' kv='60'/></actuator>"),

@@ -140,6 +140,15 @@ def test_outputs_exist(study: Path) -> None:
     models = report["models"]
     assert set(models) == {"scn_n3_action", "scn_n2_context", "scn_n3_context"}
     assert all(len(m["sha256"]) == 64 for m in models.values())
+    for name, e in report["cells"]["leave"][str(N)]["experiments"].items():
+        if "agent1" in e:  # agent #1's own collision rates, beside its TTD
+            from scn_mujoco.study.report import _fmt
+
+            a = e["agent1"]
+            assert (f"{name} ({a['policy']}): TTD {_fmt(a['ttd_mean'])} s, arrived"
+                    f" {a['arrived']}, not arrived {a['not_arrived']}, robot-robot collision"
+                    f" rate {_fmt(a['metrics']['rr_collision_rate'])}, robot-wall"
+                    f" {_fmt(a['metrics']['wall_collision_rate'])}") in md, name
 
 
 def test_a_rerun_with_other_context_models_says_it_measures_again(

@@ -288,7 +288,9 @@ def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
     if agent1:
         lines += ["", "Agent #1 itself (excluded above): " + "; ".join(
             f"{name} ({a['policy']}): TTD {_fmt(a['ttd_mean'])} s, arrived {a['arrived']},"
-            f" not arrived {a['not_arrived']}" for name, a in agent1) + "."]
+            f" not arrived {a['not_arrived']}, robot-robot collision rate"
+            f" {_fmt(a['metrics']['rr_collision_rate'])}, robot-wall"
+            f" {_fmt(a['metrics']['wall_collision_rate'])}" for name, a in agent1) + "."]
     for key in (f"fig10_n{n}_{arrival}", f"lambda_n{n}_{arrival}"):
         if key in figures:
             lines += ["", f"![{key}]({figures[key]})"]
