@@ -14,15 +14,42 @@ MuJoCo's public API), with two differences in how a frame leaves OpenGL:
   ``scn-mujoco bench render``).
 
 The GL platform is the one ``MUJOCO_GL`` names (see :func:`scn_mujoco.render.check_gl`).
+
+A process forked (``multiprocessing``'s default ``fork`` start method on Linux) from one that had
+made an EGL context can hang when it renders (a gymnasium AsyncVectorEnv rendering after its
+parent rendered did): :func:`check_gl_fork` refuses instead, naming
+the start methods that work (``spawn``, ``forkserver``).
 """
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 
+from scn_mujoco.errors import RenderError
+
 #: Geoms a scene holds at most (as ``mujoco.Renderer``'s default).
 MAX_GEOM = 10_000
+
+#: The process that made this interpreter's first EGL context (inherited by a forked child).
+_EGL_PID: int | None = None
+
+
+def check_gl_fork(platform: str) -> None:
+    """Before a GL context is made: raise RenderError in a process forked from one that had an
+    EGL context (MuJoCo's EGL hangs there); then note this process as having one."""
+    global _EGL_PID
+    if platform != "egl":
+        return
+    if _EGL_PID is not None and _EGL_PID != os.getpid():
+        raise RenderError(
+            f"this process was forked from process {_EGL_PID}, which had made an EGL context,"
+            " and EGL can hang in a forked child: start the worker processes with 'spawn' or"
+            " 'forkserver' (gymnasium.vector.AsyncVectorEnv(..., context='spawn'),"
+            " multiprocessing.get_context('spawn'))")
+    _EGL_PID = os.getpid()
 
 
 class OffscreenRenderer:
@@ -55,6 +82,7 @@ class OffscreenRenderer:
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         if mujoco.GLContext is not None:
+            check_gl_fork((os.environ.get("MUJOCO_GL") or "egl").strip().lower())
             self._gl = mujoco.GLContext(self.width, self.height)
             self._gl.make_current()
         self._con = mujoco.MjrContext(model, int(font_scale))

@@ -46,7 +46,7 @@ import numpy as np
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.io import current_umask
-from scn_mujoco.offscreen import OffscreenRenderer
+from scn_mujoco.offscreen import OffscreenRenderer, check_gl_fork
 from scn_mujoco.overlays import (  # noqa: F401  (re-exported: the overlay constants' old home)
     ARRIVED_FADE,
     TRAIL_FADE,
@@ -117,6 +117,7 @@ def check_gl() -> str:
             f"MUJOCO_GL={platform!r} is not an offscreen GL platform; set MUJOCO_GL=egl"
             f" ({GL_PACKAGES['egl']}) or MUJOCO_GL=osmesa ({GL_PACKAGES['osmesa']})"
         )
+    check_gl_fork(platform)
     try:
         model = mujoco.MjModel.from_xml_string(_PROBE_XML)
         data = mujoco.MjData(model)
@@ -319,6 +320,8 @@ class Replay:
                 mujoco.mjtFontScale.mjFONTSCALE_150)
             self.renderer: OffscreenRenderer | None = OffscreenRenderer(
                 m, self.height, self.width, font_scale=font)
+        except RenderError:  # (a forked child of an EGL process: its own message)
+            raise
         except Exception as exc:
             raise RenderError(
                 f"cannot create a {self.width}x{self.height} offscreen renderer with"

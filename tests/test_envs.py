@@ -99,6 +99,10 @@ def test_a_policy_protocol_planner_drives_the_robot() -> None:
     v = np.array([0.3, -0.5, 0.0])
     np.testing.assert_allclose(env.runner.command(0, env.action_for(
         type(cmd)(v)), env.max_speed).velocity, v, atol=1e-6)
+    # a faster command is scaled down whole, keeping its direction (not clipped per component)
+    fast = np.array([3.0, 0.3, 0.0])
+    got = env.runner.command(0, env.action_for(type(cmd)(fast)), env.max_speed).velocity
+    np.testing.assert_allclose(got, fast / np.hypot(3.0, 0.3) * env.max_speed, atol=1e-6)
     # and refuses what `run` refuses: another agent count, another width, NaN
     for bad, word in ((np.ones((2, 3)), r"shape \(2, 3\) for 1 agent"),
                       (np.ones((1, 5)), r"shape \(1, 5\)"),
@@ -403,3 +407,44 @@ def test_every_seed_places_as_many_agents_as_capacity_allows(arena: str) -> None
             sc = scenario_from_seed(a, n, seed, variation=Variation.none())
             gaps = np.linalg.norm(sc.starts[:, None] - sc.starts[None], axis=-1) + np.eye(n) * 9
             assert gaps.min() >= MIN_SEPARATION - 1e-9, (n, seed)
+
+
+def test_pickling_or_copying_an_env_gives_a_fresh_one_with_the_same_arguments() -> None:
+    import copy
+    import pickle
+
+    env = gymnasium.make("scn_mujoco/Hallway-v0", n_agents=3, crowd="orca", max_steps=20,
+                         braid_length=2).unwrapped
+    first, _ = env.reset(seed=5)
+    env.step(env.action_space.sample())  # (the episode in progress is not carried over)
+    for twin in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+        assert twin is not env and twin.episode.world is not env.episode.world
+        obs, info = twin.reset(seed=5)
+        assert info["scenario_seed"] == env.reset(seed=5)[1]["scenario_seed"]
+        assert obs.keys() == first.keys()
+        assert all(np.array_equal(obs[k], first[k]) for k in obs)
+        assert twin.episode.simulator.max_steps == 20
+    par = parallel_env(n_agents=3, max_steps=7)
+    start, _ = par.reset(seed=2)
+    twin = pickle.loads(pickle.dumps(par))
+    obs, _ = twin.reset(seed=2)
+    assert all(np.array_equal(obs[a][k], start[a][k]) for a in obs for k in obs[a])
+    assert copy.deepcopy(par).runner.episode.simulator.max_steps == 7
+
+
+def test_an_entropy_reward_needs_the_entropy_observation_and_a_dead_step_needs_a_reset() -> None:
+    for make in (lambda **kw: CrowdNavEnv(n_agents=2, **kw),
+                 lambda **kw: parallel_env(n_agents=2, **kw)):
+        with pytest.raises(ConfigError, match="entropy weight 0.1 needs the entropy observation"):
+            make(reward=RewardConfig(entropy=0.1))
+    env = CrowdNavEnv(n_agents=2, max_steps=2)
+    with pytest.raises(gymnasium.error.ResetNeeded, match="reset"):
+        env.step(np.zeros(2, np.float32))
+    env.reset(seed=0)
+    while not any(env.step(np.zeros(2, np.float32))[2:4]):
+        pass
+    with pytest.raises(ConfigError, match="reset"):  # (also the project's ConfigError)
+        env.step(np.zeros(2, np.float32))
+    par = parallel_env(n_agents=2)
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        par.step({})

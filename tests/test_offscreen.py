@@ -61,3 +61,57 @@ def test_bad_sizes_camera_and_closed_renderer(scene) -> None:
     r.close()  # idempotent
     with pytest.raises(RuntimeError, match="closed"):
         r.render()
+
+
+FORKED = """
+import multiprocessing as mp, os, sys
+import mujoco
+from scn_mujoco.offscreen import OffscreenRenderer
+XML = sys.argv[1]
+
+def child(q):
+    try:
+        r = OffscreenRenderer(mujoco.MjModel.from_xml_string(XML), 64, 96)
+        q.put("made a context")
+        r.close()
+    except Exception as exc:
+        q.put(f"{type(exc).__name__}: {exc}")
+
+if __name__ == "__main__":
+    m = mujoco.MjModel.from_xml_string(XML)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    parent = OffscreenRenderer(m, 64, 96)  # the parent holds an EGL context
+    q = mp.get_context("fork").Queue()
+    p = mp.get_context("fork").Process(target=child, args=(q,))
+    p.start()
+    p.join(60)
+    if p.is_alive():
+        p.kill()
+        print("the child hung")
+    else:
+        print(q.get(timeout=5))
+    sq = mp.get_context("spawn").Queue()
+    ok = mp.get_context("spawn").Process(target=child, args=(sq,))  # spawn works
+    ok.start()
+    ok.join(60)
+    print(sq.get(timeout=5) if not ok.is_alive() else "the spawned child hung")
+"""
+
+
+def test_a_forked_child_of_an_egl_process_is_refused_not_left_hanging(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    if (os.environ.get("MUJOCO_GL") or "egl").lower() != "egl":
+        pytest.skip("the check is EGL's")
+    script = tmp_path / "forked.py"
+    script.write_text(FORKED)
+    proc = subprocess.run([sys.executable, str(script), XML], capture_output=True, text=True,
+                          timeout=180)
+    lines = proc.stdout.splitlines()
+    assert proc.returncode == 0, proc.stderr
+    assert lines[0].startswith("RenderError: this process was forked from process"), lines
+    assert "'spawn' or 'forkserver'" in lines[0]
+    assert lines[1] == "made a context", lines

@@ -14,7 +14,10 @@ is the learning robot (any contract robot, ``robot=``), agents 1 .. n-1 the crow
   word so far and the evaluation model's topology entropy).
 * **Reward**: :mod:`scn_mujoco.envs.reward` (progress, contacts, arrival, time, entropy).
 * **Episode end**: ``terminated`` when the robot reaches its goal region, ``truncated`` at the
-  time limit (``max_steps`` control steps, default 300 = 60 s).
+  time limit (``max_steps`` control steps, default 300 = 60 s). The limit is the environment's
+  own: the ids are registered without ``max_episode_steps`` (gymnasium strips it from the spec
+  the environment sees, so it could not follow one), and a ``max_episode_steps`` longer than
+  ``max_steps`` has no effect. Change the horizon with ``gymnasium.make(id, max_steps=K)``.
 * ``reset(seed=s)`` determines the scenario: its seed is drawn from the environment's
   ``np_random`` (seeded by ``s``), or given directly with ``options={"scenario_seed": k}``.
 * ``render_mode="rgb_array"``: frames of the scene so far through the offscreen renderer
@@ -22,6 +25,11 @@ is the learning robot (any contract robot, ``robot=``), agents 1 .. n-1 the crow
 
 The compiled world is the environment's own (two environments in one process never share one)
 and is kept across resets; only the scenario's placement and the policies change.
+
+Pickling or copying an environment (``pickle``, ``copy.deepcopy``, cloudpickle in SuperSuit's and
+gymnasium's vector environments) gives a fresh one built with the same arguments
+(:class:`gymnasium.utils.EzPickle`, as gymnasium's own MuJoCo environments): reset it before use.
+The episode in progress is not carried over (its MuJoCo state and policies are rebuilt).
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import EzPickle
 
 from scn_mujoco.config import RunConfig
 from scn_mujoco.constants import ACTION_SPEED
@@ -49,6 +58,22 @@ from scn_mujoco.validation import split_names
 
 #: The robot under test is agent 0.
 _ROBOT = np.array([0])
+
+
+class ResetNeeded(ConfigError, gymnasium.error.ResetNeeded):
+    """A step without a live episode (before the first reset, or after it ended): both the
+    project's ConfigError and gymnasium's ResetNeeded."""
+
+
+def check_reward(reward: Any, entropy: bool) -> RewardConfig:
+    """``reward`` after its checks: a RewardConfig whose entropy weight has the entropy
+    observation to weigh (a weight without it was ignored)."""
+    if not isinstance(reward, RewardConfig):
+        raise ConfigError(f"reward must be a RewardConfig, got {type(reward).__name__}")
+    if reward.entropy and not entropy:
+        raise ConfigError(f"reward entropy weight {reward.entropy:g} needs the entropy"
+                          " observation: pass entropy=True")
+    return reward
 
 
 class Learner(StraightToGoal):
@@ -255,7 +280,7 @@ class SceneRunner:
             self._replay = None
 
 
-class CrowdNavEnv(gymnasium.Env):
+class CrowdNavEnv(gymnasium.Env, EzPickle):
     """A robot under test (agent 0) among a crowd; see the module docstring.
 
     Args:
@@ -299,9 +324,15 @@ class CrowdNavEnv(gymnasium.Env):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (480, 480),
     ) -> None:
+        EzPickle.__init__(self, arena, n_agents, crowd, robot=robot, crowd_robot=crowd_robot,
+                          max_speed=max_speed, max_steps=max_steps, max_others=max_others,
+                          braid_length=braid_length, entropy=entropy, reward=reward,
+                          variation=variation, arrival=arrival, checkpoint=checkpoint,
+                          render_mode=render_mode, render_size=render_size)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ConfigError(f"unknown render_mode {render_mode!r}; choose None or rgb_array")
         n_agents = check_env_args(arena, n_agents, 2, max_speed, braid_length, render_size)
+        reward = check_reward(reward, entropy)
         names = (LEARNER_POLICY, *crowd_names(crowd, n_agents - 1))
         config = RunConfig(arena=arena, n_agents=n_agents, policies=names,
                            robots=(robot,) + (crowd_robot,) * (n_agents - 1),
@@ -309,8 +340,6 @@ class CrowdNavEnv(gymnasium.Env):
                            checkpoint=checkpoint)
         self.runner = SceneRunner(config, [0], braid_length=braid_length, entropy=entropy,
                                   max_others=max_others, render_size=render_size)
-        if not isinstance(reward, RewardConfig):
-            raise ConfigError(f"reward must be a RewardConfig, got {type(reward).__name__}")
         self.reward_config = reward
         self.max_speed = float(max_speed)
         self.render_mode = render_mode
@@ -339,7 +368,8 @@ class CrowdNavEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool,
                                                  dict[str, Any]]:
         if not self._ready:
-            raise ConfigError("reset() the environment before stepping it")
+            raise ResetNeeded("reset() the environment before stepping it (after the first"
+                              " reset, after an episode ended, or after a failed reset)")
         run = self.runner
         before = run.distance(0)
         res = self.episode.step({0: run.command(0, action, self.max_speed)})
@@ -368,13 +398,15 @@ class CrowdNavEnv(gymnasium.Env):
     def action_for(self, command: PlanarVelocity) -> np.ndarray:
         """The action that commands the robot's world-frame velocity ``command`` (a policy's
         ``PlanarVelocity`` for agent 0, shape (3,) or (1, 3)): F_0 components in units of
-        ``max_speed``, clipped to the action space, float32 (2,)."""
+        ``max_speed``, float32 (2,). A command faster than ``max_speed`` is scaled down whole
+        to it, keeping its direction, as the environment does with its actions."""
         if not isinstance(command, PlanarVelocity):
             raise ConfigError(f"the robot takes velocity commands (PlanarVelocity), got"
                               f" {type(command).__name__}")
         v = checked_command("action_for got", command, _ROBOT)[0, :2]  # shape, finite
         local = self.runner.frames[0].rotation @ v / self.max_speed
-        return np.clip(local, -1.0, 1.0).astype(np.float32)
+        local = local / max(1.0, float(np.hypot(local[0], local[1])))
+        return np.clip(local, -1.0, 1.0).astype(np.float32)  # (rounding only)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

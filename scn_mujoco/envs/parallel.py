@@ -4,7 +4,8 @@ Agents ``agent_0`` .. ``agent_{n-1}``, each with the observation and action of
 :class:`~scn_mujoco.envs.crowd_env.CrowdNavEnv` in its own frame F_i, and the same reward terms.
 An agent that reaches its goal region is terminated and leaves ``agents`` (and, under the
 ``leave`` arrival rule, the scene); at the time limit every remaining agent is truncated.
-``reset(seed=s)`` determines the scenario as in the gymnasium environment.
+``reset(seed=s)`` determines the scenario as in the gymnasium environment, and pickling or
+copying gives a fresh environment built with the same arguments, as there.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
+from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from scn_mujoco.config import RunConfig
@@ -23,8 +24,10 @@ from scn_mujoco.constants import ACTION_SPEED
 from scn_mujoco.envs.crowd_env import (
     LEARNER_POLICY,
     MAX_SCENARIO_SEED,
+    ResetNeeded,
     SceneRunner,
     check_env_args,
+    check_reward,
     checked_scenario_seed,
 )
 from scn_mujoco.envs.reward import RewardConfig, step_reward, touched
@@ -32,7 +35,7 @@ from scn_mujoco.errors import ConfigError
 from scn_mujoco.scenarios import Variation
 
 
-class CrowdParallelEnv(ParallelEnv):
+class CrowdParallelEnv(ParallelEnv, EzPickle):
     """n learning robots in one scene (see the module docstring).
 
     Args:
@@ -62,9 +65,14 @@ class CrowdParallelEnv(ParallelEnv):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (480, 480),
     ) -> None:
+        EzPickle.__init__(self, arena, n_agents, robot=robot, max_speed=max_speed,
+                          max_steps=max_steps, max_others=max_others, braid_length=braid_length,
+                          entropy=entropy, reward=reward, variation=variation, arrival=arrival,
+                          render_mode=render_mode, render_size=render_size)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ConfigError(f"unknown render_mode {render_mode!r}; choose None or rgb_array")
         n_agents = check_env_args(arena, n_agents, 1, max_speed, braid_length, render_size)
+        reward = check_reward(reward, entropy)
         robots = ((robot,) * n_agents if isinstance(robot, str | os.PathLike)
                   else tuple(robot))
         config = RunConfig(arena=arena, n_agents=n_agents, policies=(LEARNER_POLICY,),
@@ -73,8 +81,6 @@ class CrowdParallelEnv(ParallelEnv):
         self.runner = SceneRunner(config, range(n_agents), braid_length=braid_length,
                                   entropy=entropy, max_others=max_others,
                                   render_size=render_size)
-        if not isinstance(reward, RewardConfig):
-            raise ConfigError(f"reward must be a RewardConfig, got {type(reward).__name__}")
         self.reward_config = reward
         self.max_speed = float(max_speed)
         self.render_mode = render_mode
@@ -117,9 +123,9 @@ class CrowdParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.runner.episode.simulator.started:
-            raise ConfigError("step() before reset(): reset() the environment first")
+            raise ResetNeeded("step() before reset(): reset() the environment first")
         if not self.agents:
-            raise ConfigError("every agent is done; reset() the environment to run again")
+            raise ResetNeeded("every agent is done; reset() the environment to run again")
         if not isinstance(actions, Mapping):
             raise ConfigError(f"actions must be a dict {{agent name: action}}, got a"
                               f" {type(actions).__name__}")
