@@ -70,10 +70,12 @@ class RobotSpec:
         footprint_geoms: names of the collision geoms.
         digest: sha256 (hex) of the model as dm_control.mjcf writes it, assets included: two
             paths to one file share it, an edited file gets another (datasets record it).
-        top_speed: the least, over x and y, of the speed [m/s] one copy alone reaches after
-            ``SPEED_CHECK_TIME`` of a ``SPEED_CHECK_TARGET`` command driven the way the
-            controllers drive its actuator kind (:func:`_top_speed`; at most the target); None
-            where the dry run was skipped. Not part of the robot's identity (equality, hash).
+        top_speed: the least, over +x, -x, +y and -y, of the speed [m/s] one copy alone holds
+            at the end of ``SPEED_CHECK_TIME`` of a ``SPEED_CHECK_TARGET`` command driven the
+            way the controllers drive its actuator kind (:func:`_top_speed`; at most the
+            target); None where the dry run was skipped. Not part of the robot's identity.
+        speed_swing: the largest peak-to-peak swing of that speed [m/s] (an undamped servo
+            oscillates); None where the dry run was skipped. Not part of the identity.
     """
 
     name: str
@@ -86,6 +88,7 @@ class RobotSpec:
     footprint_geoms: tuple[str, ...]
     digest: str = ""
     top_speed: float | None = dataclasses.field(default=None, compare=False)
+    speed_swing: float | None = dataclasses.field(default=None, compare=False)
 
     def mjcf_model(self) -> mjcf.RootElement:
         """A fresh MJCF element tree of the robot (one per attached copy), without world-wide
@@ -593,7 +596,8 @@ def _load_checked(name_or_path: str | Path, path: Path, dry_run: bool) -> RobotS
     )
     if dry_run:
         _dry_run(model, spec, where)
-        spec = dataclasses.replace(spec, top_speed=_top_speed(model, spec, where))
+        top, swing = _top_speed(model, spec, where)
+        spec = dataclasses.replace(spec, top_speed=top, speed_swing=swing)
     return spec
 
 
@@ -652,9 +656,10 @@ TRACKING_PERIOD = 0.02
 
 
 def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, seconds: float,
-          where: str, what: str) -> tuple[float, float]:
+          where: str, what: str) -> tuple[float, np.ndarray]:
     """Drive one copy alone along slide ``jname`` towards ``target`` [m/s] for ``seconds``, the
-    way the controllers drive its actuator kind; return its travel [m] and final speed [m/s].
+    way the controllers drive its actuator kind; return its travel [m] and its speed [m/s]
+    after every physics step.
 
     Velocity actuators get the target (times the gear: they act on the actuator's length,
     gear x the joint's coordinate), position actuators a reference advancing at it (offset by
@@ -681,7 +686,8 @@ def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, sec
     mujoco.mj_forward(model, data)
     q0 = float(data.qpos[qadr])
     ref = q0 + (kv / kp * target if abs(kp) > 1e-12 else 0.0)
-    for k in range(max(1, round(seconds / PHYSICS_TIMESTEP))):
+    speeds = np.empty(max(1, round(seconds / PHYSICS_TIMESTEP)))
+    for k in range(len(speeds)):
         if spec.actuator_kind == ACTUATOR_VELOCITY:
             data.ctrl[act] = target * gear
         elif spec.actuator_kind == ACTUATOR_POSITION:
@@ -700,7 +706,8 @@ def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, sec
                 f"{where}: fails the dry run: {what} gave {shown} after"
                 f" {(k + 1) * PHYSICS_TIMESTEP:.2f} s (unstable physics: check gear, kv/kp,"
                 " damping, masses)")
-    return float(data.qpos[qadr] - q0), float(data.qvel[vadr])
+        speeds[k] = data.qvel[vadr]
+    return float(data.qpos[qadr] - q0), speeds
 
 
 def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
@@ -722,8 +729,9 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
         for sign in (1.0, -1.0):
             way = f"{'+' if sign > 0 else '-'}{axis}"
             what = f"pushing it along {way}"
-            travel, speed = _push(model, spec, jname, sign * DRY_RUN_SPEED, DRY_RUN_TIME,
-                                  where, what)
+            travel, speeds = _push(model, spec, jname, sign * DRY_RUN_SPEED, DRY_RUN_TIME,
+                                   where, what)
+            speed = float(speeds[-1])
             if abs(travel) > DRY_RUN_MAX_TRAVEL or abs(speed) > DRY_RUN_MAX_TRAVEL:
                 raise RobotContractError(
                     f"{where}: fails the dry run: a {DRY_RUN_SPEED:g} m/s push along {way} sent"
@@ -743,32 +751,42 @@ def _dry_run(model: mujoco.MjModel, spec: RobotSpec, where: str) -> None:
 #: crowd's cap, above its desired speed of 1.6 and the planners' 1.2).
 SPEED_CHECK_TIME = 2.0
 SPEED_CHECK_TARGET = 1.7
+#: The end of each speed check over which the speed is averaged and its swing measured [s].
+SPEED_SETTLE_TIME = 0.5
+#: A swing above this share of the target speed gets a note (an undamped servo, say).
+SPEED_SWING_NOTE = 0.25
 
 
-def _top_speed(model: mujoco.MjModel, spec: RobotSpec, where: str) -> float:
-    """The speed [m/s] one copy alone reaches after ``SPEED_CHECK_TIME`` of a
-    ``SPEED_CHECK_TARGET`` command along +x, -x, +y and -y (:func:`_push`): the least of the
-    four, at most the target. Control and force ranges apply as in every episode, so a robot
-    whose ranges cap it shows it here.
+def _top_speed(model: mujoco.MjModel, spec: RobotSpec, where: str) -> tuple[float, float]:
+    """How fast and how steadily one copy alone moves under a ``SPEED_CHECK_TARGET`` command
+    along +x, -x, +y and -y (:func:`_push`, ``SPEED_CHECK_TIME`` each): the least of the four
+    mean speeds over the last ``SPEED_SETTLE_TIME`` (at most the target), and the largest
+    peak-to-peak swing of the speed there [m/s]. Control and force ranges apply as in every
+    episode, so a robot whose ranges cap it shows it here.
 
     Args:
         model: the robot compiled alone, after :func:`_dry_run` (timestep set).
         spec: what :func:`load_robot` found.
         where: "robot file PATH", the start of every message.
     """
-    reached = []
+    reached, swing = [], 0.0
+    tail = max(1, round(SPEED_SETTLE_TIME / PHYSICS_TIMESTEP))
     for axis, jname in zip("xy", spec.joints[:2], strict=True):
         for sign in (1.0, -1.0):
             what = f"the speed check along {'+' if sign > 0 else '-'}{axis}"
-            _, speed = _push(model, spec, jname, sign * SPEED_CHECK_TARGET, SPEED_CHECK_TIME,
-                             where, what)
-            reached.append(sign * speed)
-    return float(min(max(min(reached), 0.0), SPEED_CHECK_TARGET))
+            _, speeds = _push(model, spec, jname, sign * SPEED_CHECK_TARGET, SPEED_CHECK_TIME,
+                              where, what)
+            settled = sign * speeds[-tail:]
+            reached.append(float(settled.mean()))
+            swing = max(swing, float(settled.max() - settled.min()))
+    top = min(max(min(reached), 0.0), SPEED_CHECK_TARGET)
+    return float(top), swing
 
 
 def speed_note(robots, wanted) -> str | None:
-    """A one-line note when a robot's actuators cap it below the speed the run asks of it, else
-    None; robots loaded without the dry run are not judged.
+    """A one-line note when a robot's actuators cap it below the speed the run asks of it, or
+    it does not hold a steady speed, else None; robots loaded without the dry run are not
+    judged.
 
     Args:
         robots: RobotSpecs, one per agent (repeats allowed).
@@ -780,15 +798,21 @@ def speed_note(robots, wanted) -> str | None:
         if robot.top_speed is not None:
             asked[robot.digest] = max(asked.get(robot.digest, 0.0), float(speed))
             named[robot.digest] = robot
-    slow = [(named[d], v) for d, v in asked.items() if named[d].top_speed < 0.95 * v]
-    if not slow:
+    parts = []
+    for digest, v in asked.items():
+        r = named[digest]
+        if r.top_speed < 0.95 * v:
+            parts.append(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s under its"
+                         f" actuators' ranges, and its agents are asked for up to {v:.2f} m/s")
+        if r.speed_swing is not None and r.speed_swing > SPEED_SWING_NOTE * SPEED_CHECK_TARGET:
+            parts.append(f"robot {r.name!r} does not hold a steady speed: it swings by"
+                         f" {r.speed_swing:.2f} m/s (an undamped servo? give a position"
+                         " actuator kv)")
+    if not parts:
         return None
-    shown = "; ".join(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s under its"
-                      f" actuators' ranges, and its agents are asked for up to {v:.2f} m/s"
-                      for r, v in slow)
-    return (f"scn-mujoco: note: {shown} ({SPEED_CHECK_TIME:g} s of a {SPEED_CHECK_TARGET:g} m/s"
-            " command, alone): they will move slower than their policies ask (widen the"
-            " actuators' ctrlrange or forcerange to change this)")
+    return (f"scn-mujoco: note: {'; '.join(parts)} ({SPEED_CHECK_TIME:g} s of a"
+            f" {SPEED_CHECK_TARGET:g} m/s command, alone): its agents will not move as their"
+            " policies ask (widen the actuators' ctrlrange or forcerange, or damp them)")
 
 
 def check_fits(robot: RobotSpec, arena, min_separation: float) -> None:

@@ -605,15 +605,26 @@ def test_a_robot_its_actuators_cap_below_the_asked_speed_gets_a_note(tmp_path: P
         f"<velocity joint='{j}' kv='500' ctrllimited='true' ctrlrange='-0.3 0.3'/>"
         for j in ("jx", "jy")).join(("<actuator>", "</actuator>"))))
     assert load_robot(capped).top_speed == pytest.approx(0.3, abs=2e-3)
-    weak = tmp_path / "weak.xml"  # 5 N against damping 20 on 10 kg: v = 0.25 (1 - e^(-2 t))
+    # 5 N against damping 20 on 10 kg: v = 0.25 (1 - e^(-2 t)), whose mean over the speed
+    # check's last 0.5 s (t = 1.5 .. 2 s) is 0.25 (1 - (e^-3 - e^-4))
+    weak = tmp_path / "weak.xml"
     damped = PLANAR.replace('axis="1 0 0"/>', 'axis="1 0 0" damping="20"/>')
     damped = damped.replace('axis="0 1 0"/>', 'axis="0 1 0" damping="20"/>')
     weak.write_text(robot_xml(damped + GEOM, actuators="".join(
         f"<motor joint='{j}' forcelimited='true' forcerange='-5 5'/>"
         for j in ("jx", "jy")).join(("<actuator>", "</actuator>"))))
-    assert load_robot(weak).top_speed == pytest.approx(0.25 * (1 - np.exp(-4.0)), abs=3e-3)
-    for name in ROBOTS:  # the shipped robots reach the crowd's cap
+    assert load_robot(weak).top_speed == pytest.approx(0.25 * (1 - (np.exp(-3) - np.exp(-4))),
+                                                       abs=2e-3)
+    assert load_robot(weak).speed_swing == pytest.approx(0.25 * (np.exp(-3) - np.exp(-4)),
+                                                         abs=2e-3)  # (still accelerating)
+    for name in ROBOTS:  # the shipped robots reach the crowd's cap, steadily
         assert load_robot(name).top_speed == pytest.approx(SPEED_CHECK_TARGET, abs=1e-3)
+        assert load_robot(name).speed_swing < 1e-3
+    servo = tmp_path / "servo.xml"  # position actuators without kv: kp / m = 300 s^-2, undamped
+    servo.write_text(robot_xml(PLANAR + GEOM, actuators="".join(
+        f"<position joint='{j}' kp='3000'/>" for j in ("jx", "jy")).join(
+            ("<actuator>", "</actuator>"))))
+    assert load_robot(servo).speed_swing > 1.0
     unjudged = load_robot(capped, dry_run=False)
     assert unjudged.top_speed is None and unjudged == load_robot(capped)  # (not its identity)
 
@@ -630,6 +641,9 @@ def test_a_robot_its_actuators_cap_below_the_asked_speed_gets_a_note(tmp_path: P
     assert len(err) == 1 and f"asked for up to {sf_speed:.2f} m/s" in err[0], err  # sf's v0
     assert main([*base, "--out", str(tmp_path / "c")]) == 0  # the shipped robot: no note
     assert "note" not in capsys.readouterr().err
+    assert main([*base, "--robot", str(servo), "--out", str(tmp_path / "d")]) == 0
+    err = [x for x in capsys.readouterr().err.splitlines() if "note" in x]
+    assert len(err) == 1 and "robot 'servo' does not hold a steady speed" in err[0], err
 
 
 GEARED = {  # (gear g, gains) pairs that are one robot: the joint sees g^2 x the gains
