@@ -37,10 +37,16 @@ MAX_GEOM = 10_000
 _EGL_PID: int | None = None
 
 
-def check_gl_fork(platform: str) -> None:
-    """Before a GL context is made: raise RenderError in a process forked from one that had an
-    EGL context (MuJoCo's EGL hangs there); then note this process as having one."""
+def note_gl_context(platform: str) -> None:
+    """After a GL context was made: note this process as holding an EGL one."""
     global _EGL_PID
+    if platform == "egl" and _EGL_PID is None:
+        _EGL_PID = os.getpid()
+
+
+def check_gl_fork(platform: str) -> None:
+    """Before a GL context is made: raise RenderError in a process forked from one that had made
+    an EGL context (MuJoCo's EGL can hang there)."""
     if platform != "egl":
         return
     if _EGL_PID is not None and _EGL_PID != os.getpid():
@@ -49,7 +55,6 @@ def check_gl_fork(platform: str) -> None:
             " and EGL can hang in a forked child: start the worker processes with 'spawn' or"
             " 'forkserver' (gymnasium.vector.AsyncVectorEnv(..., context='spawn'),"
             " multiprocessing.get_context('spawn'))")
-    _EGL_PID = os.getpid()
 
 
 class OffscreenRenderer:
@@ -82,8 +87,10 @@ class OffscreenRenderer:
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         if mujoco.GLContext is not None:
-            check_gl_fork((os.environ.get("MUJOCO_GL") or "egl").strip().lower())
+            platform = (os.environ.get("MUJOCO_GL") or "egl").strip().lower()
+            check_gl_fork(platform)
             self._gl = mujoco.GLContext(self.width, self.height)
+            note_gl_context(platform)
             self._gl.make_current()
         self._con = mujoco.MjrContext(model, int(font_scale))
         mujoco.mjr_setBuffer(int(mujoco.mjtFramebuffer.mjFB_OFFSCREEN), self._con)

@@ -46,7 +46,7 @@ import numpy as np
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.io import current_umask
-from scn_mujoco.offscreen import OffscreenRenderer, check_gl_fork
+from scn_mujoco.offscreen import OffscreenRenderer, check_gl_fork, note_gl_context
 from scn_mujoco.overlays import (  # noqa: F401  (re-exported: the overlay constants' old home)
     ARRIVED_FADE,
     TRAIL_FADE,
@@ -123,6 +123,7 @@ def check_gl() -> str:
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         with mujoco.Renderer(model, 16, 16) as renderer:
+            note_gl_context(platform)
             renderer.update_scene(data)
             renderer.render()
     except Exception as exc:  # missing libraries surface as many error types

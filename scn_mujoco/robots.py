@@ -802,8 +802,8 @@ def speed_note(robots, wanted) -> str | None:
     for digest, v in asked.items():
         r = named[digest]
         if r.top_speed < 0.95 * v:
-            parts.append(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s under its"
-                         f" actuators' ranges, and its agents are asked for up to {v:.2f} m/s")
+            parts.append(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s (its actuators'"
+                         f" ranges or gains), and its agents are asked for up to {v:.2f} m/s")
         if r.speed_swing is not None and r.speed_swing > SPEED_SWING_NOTE * SPEED_CHECK_TARGET:
             parts.append(f"robot {r.name!r} does not hold a steady speed: it swings by"
                          f" {r.speed_swing:.2f} m/s (an undamped servo? give a position"
@@ -812,7 +812,7 @@ def speed_note(robots, wanted) -> str | None:
         return None
     return (f"scn-mujoco: note: {'; '.join(parts)} ({SPEED_CHECK_TIME:g} s of a"
             f" {SPEED_CHECK_TARGET:g} m/s command, alone): its agents will not move as their"
-            " policies ask (widen the actuators' ctrlrange or forcerange, or damp them)")
+            " policies ask (check the actuators' ctrlrange, forcerange, gains and damping)")
 
 
 def check_fits(robot: RobotSpec, arena, min_separation: float) -> None:

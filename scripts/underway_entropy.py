@@ -96,8 +96,10 @@ def _cell(t: dict | None) -> str:
     if t is None:
         return "-"
     share = t["arrived_share"]
-    return (f"{_fmt(t['mean_diff'])}, p = {_p(t['p_wilcoxon'])} ({share[0]:.0%} /"
-            f" {share[1]:.0%})")
+    lower = t["mean_diff"] is not None and t["mean_diff"] < 0
+    side = "p_wilcoxon_less" if lower else "p_wilcoxon_greater"
+    return (f"{_fmt(t['mean_diff'])}, p = {_p(t['p_wilcoxon'])} ({'lower' if lower else 'higher'}:"
+            f" {_p(t[side])}), {t['n_pairs']} pairs ({share[0]:.0%} / {share[1]:.0%})")
 
 
 def markdown(rows: list[dict], checked: int, argv: list[str]) -> str:
@@ -107,9 +109,13 @@ def markdown(rows: list[dict], checked: int, argv: list[str]) -> str:
         f"Produced by `python scripts/underway_entropy.py {' '.join(argv)}` from each study's"
         " `samples.npz` (no simulation; the method and the settings are in the script's"
         f" docstring). Window: steps {WINDOW[0]}-{WINDOW[1]}. Each cell: the mean paired"
-        " difference a - b [nats] of the per-scenario under-way means, its Wilcoxon p, and in"
-        " brackets the share of the window's agent-steps at which the agent had arrived, in a"
-        " / in b (what the pre-registered measure counts as 0). Checked: the per-scenario"
+        " difference a - b [nats] of the per-scenario under-way means, its two-sided Wilcoxon"
+        " p and, in brackets, its one-sided p in the direction of the difference (a verdict's"
+        " direction needs it below 0.025), the scenarios paired (a scenario in which every"
+        " measured agent had arrived before the window, in a or in b, has no under-way sample"
+        " and drops out: which ones do depends on arrival), and the share of the window's"
+        " agent-steps at which the agent had arrived, in a / in b (what the pre-registered"
+        " measure counts as 0). Checked: the per-scenario"
         f" means vanish exactly where every measured agent had arrived, on all {checked:,}"
         " window samples.",
         "",

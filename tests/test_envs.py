@@ -99,6 +99,11 @@ def test_a_policy_protocol_planner_drives_the_robot() -> None:
     v = np.array([0.3, -0.5, 0.0])
     np.testing.assert_allclose(env.runner.command(0, env.action_for(
         type(cmd)(v)), env.max_speed).velocity, v, atol=1e-6)
+    # an action beyond the box keeps its direction too
+    np.testing.assert_allclose(env.runner.command(0, np.array([3.0, 1.0]), 1.2).velocity[:2],
+                               env.runner.command(0, np.array([3.0, 1.0]) / np.hypot(3, 1),
+                                                  1.2).velocity[:2],
+                               atol=1e-12)
     # a faster command is scaled down whole, keeping its direction (not clipped per component)
     fast = np.array([3.0, 0.3, 0.0])
     got = env.runner.command(0, env.action_for(type(cmd)(fast)), env.max_speed).velocity

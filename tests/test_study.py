@@ -723,3 +723,29 @@ def test_the_underway_entropy_script_agrees_with_a_fresh_report(study: Path) -> 
         module.check_zeros(ent, ttd - 0.2, 0.2)  # arrival steps one early
     with pytest.raises(ValueError, match="do not vanish exactly"):
         module.check_zeros(ent, ttd + 0.2, 0.2)  # one late
+
+
+def test_the_rerun_agreement_script_finds_a_changed_scenario(study: Path, tmp_path: Path) -> None:
+    import importlib.util
+    import shutil
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "rerun_agreement.py"
+    spec = importlib.util.spec_from_file_location("rerun_agreement", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    same = module.compare(study, study)
+    assert all(x["differing"] == 0 and x["max_diff"] == 0 for x in same["arrays"])
+    assert all(v["ttd"][0] == v["ttd"][1] and v["entropy"][0] == v["entropy"][1]
+               for v in same["verdicts"])
+    other = tmp_path / "other"
+    shutil.copytree(study, other, ignore=shutil.ignore_patterns("runs"))
+    with np.load(study / "samples.npz") as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    key = f"leave/n{N}/full/ttd"
+    arrays[key][1, 0] = np.nan if np.isfinite(arrays[key][1, 0]) else 5.0  # one agent changed
+    arrays[f"leave/n{N}/full/entropy"][2, 30] += 5e-5  # float32 noise: not a difference
+    np.savez(other / "samples.npz", **arrays)
+    found = {x["key"]: x for x in module.compare(study, other)["arrays"]}
+    assert found[key]["differing"] == 1 and found[key]["max_diff"] == np.inf
+    assert found[f"leave/n{N}/full/entropy"]["differing"] == 0
+    assert sum(x["differing"] for x in found.values()) == 1

@@ -237,7 +237,8 @@ class SceneRunner:
 
     def command(self, agent: int, action: np.ndarray, max_speed: float) -> PlanarVelocity:
         """The action (F_i velocity in units of ``max_speed``, (2,)) as a world-frame velocity
-        command [m/s]."""
+        command [m/s], scaled down whole to ``max_speed`` when faster (its direction kept, also
+        for values beyond the action box)."""
         try:
             given = np.asarray(action)
             if given.dtype.kind not in "iuf":  # (booleans and strings would convert)
@@ -248,7 +249,7 @@ class SceneRunner:
         if a.shape != (2,) or not np.isfinite(a).all():  # ((1, 2) is outside the space too)
             raise ConfigError(f"an action is 2 finite numbers (vx, vy) in units of max_speed,"
                               f" got {np.asarray(action).tolist()}")
-        a = np.clip(a, -1.0, 1.0) * max_speed
+        a = a * max_speed  # (values beyond the box are not clipped apart: that bent the heading)
         speed = float(np.sqrt(a[0] * a[0] + a[1] * a[1]))
         if speed > max_speed:
             a = a * (max_speed / speed)

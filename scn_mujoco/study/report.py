@@ -97,7 +97,8 @@ def _underway(e: Mapping[str, Any]) -> str:
     u, share = e.get("window_underway"), e.get("arrived_share")
     if not u or not share:
         return "-"
-    return (f"{_ci(u, 3)}, {_p(u.get('p_wilcoxon'))} ({share[0]:.0%} / {share[1]:.0%})")
+    return (f"{_ci(u, 3)}, {_p(u.get('p_wilcoxon'))}, {u['n_pairs']} pairs ({share[0]:.0%} /"
+            f" {share[1]:.0%})")
 
 
 def _below(t: Mapping[str, Any], key: str) -> bool:
@@ -265,8 +266,8 @@ def _cell_markdown(arrival: str, n: str, cell: Mapping[str, Any],
     lines += ["", f"### Entropy tests (window {WINDOW[0]}-{WINDOW[1]}; per step with"
               " Benjamini-Hochberg correction)", "",
               "| a vs b | kind | window diff [nats] [95 % CI] | Wilcoxon p | paired t p |"
-              " Welch p | steps significantly lower (BH) | under way only: diff, Wilcoxon p"
-              " (arrived share a / b) |", "|---|---|---|---|---|---|---|---|"]
+              " Welch p | steps significantly lower (BH) | under way only: diff, Wilcoxon p,"
+              " scenarios paired (arrived share a / b) |", "|---|---|---|---|---|---|---|---|"]
     for key, c in comps.items():
         e = c.get("entropy")
         if not e:
