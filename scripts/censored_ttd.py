@@ -20,15 +20,14 @@ verdict the committed report gives and the one the current rules give.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from scn_mujoco.study.report import _verdict
 from scn_mujoco.study.stats import entropy_comparison, ttd_comparison
+from scn_mujoco.study.summaries import study_script
 
 
 def _fmt(x: float | None, digits: int = 2) -> str:
@@ -107,19 +106,8 @@ def markdown(rows: list[dict], argv: list[str]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("studies", nargs="+", type=Path, help="study folders (reports/study_*)")
-    parser.add_argument("--md", type=Path, help="write the table here (default: stdout)")
-    args = parser.parse_args(argv)
-    rows = [r for folder in args.studies for r in study_rows(folder)]
-    shown = [str(a) for a in argv]
-    text = markdown(rows, shown)
-    if args.md:
-        args.md.write_text(text)
-    else:
-        print(text)
-    return 0
+    return study_script(__doc__, argv, lambda folders, shown: markdown(
+        [r for folder in folders for r in study_rows(folder)], shown))
 
 
 if __name__ == "__main__":

@@ -16,13 +16,13 @@ in). And the verdicts: the committed samples under the report's current rules
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from scn_mujoco.study.summaries import refuse, study_script
 
 ENTROPY_NOISE = 1e-4  # [nats]
 
@@ -45,10 +45,10 @@ def _same_arguments(a: Path, b: Path) -> bool:
 def compare(committed: Path, rerun: Path) -> dict:
     """Differences of the two studies' samples and verdicts."""
     if not _same_arguments(committed, rerun):
-        raise SystemExit(f"{committed} and {rerun} were not made with the same arguments")
+        refuse(f"{committed} and {rerun} were not made with the same arguments")
     a, b = np.load(committed / "samples.npz"), np.load(rerun / "samples.npz")
     if sorted(a.files) != sorted(b.files):
-        raise SystemExit(f"{committed} and {rerun} hold other samples")
+        refuse(f"{committed} and {rerun} hold other samples")
     arrays = []
     for key in sorted(a.files):
         x, y = a[key].astype(float), b[key].astype(float)
@@ -102,22 +102,16 @@ def markdown(results: list[dict], argv: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _table(folders: list[Path], shown: list[str]) -> str:
+    if len(folders) % 2:
+        refuse("give the folders in pairs (committed, re-simulated)")
+    pairs = list(zip(folders[::2], folders[1::2], strict=True))
+    return markdown([compare(a, b) for a, b in pairs], shown)
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("folders", nargs="+", type=Path,
-                        help="pairs: committed study folder, re-simulated folder")
-    parser.add_argument("--md", type=Path, help="write the table here (default: stdout)")
-    args = parser.parse_args(argv)
-    if len(args.folders) % 2:
-        parser.error("give the folders in pairs (committed, re-simulated)")
-    pairs = list(zip(args.folders[::2], args.folders[1::2], strict=True))
-    text = markdown([compare(a, b) for a, b in pairs], [str(a) for a in argv])
-    if args.md:
-        args.md.write_text(text)
-    else:
-        print(text)
-    return 0
+    return study_script(__doc__, argv, _table,
+                        help_folders="pairs: committed study folder, re-simulated folder")
 
 
 if __name__ == "__main__":

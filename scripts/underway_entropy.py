@@ -21,15 +21,14 @@ here. The report's own verdicts stay those of the pre-registered measure.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from scn_mujoco.study.report import _verdict
 from scn_mujoco.study.stats import WINDOW, paired_tests, underway, underway_window_mean
+from scn_mujoco.study.summaries import study_script
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -134,23 +133,17 @@ def markdown(rows: list[dict], checked: int, argv: list[str]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("studies", nargs="+", type=Path, help="study folders (reports/study_*)")
-    parser.add_argument("--md", type=Path, help="write the table here (default: stdout)")
-    args = parser.parse_args(argv)
+def _table(folders: list[Path], shown: list[str]) -> str:
     rows, checked = [], 0
-    for folder in args.studies:
+    for folder in folders:
         got, n = study_rows(folder)
         rows += got
         checked += n
-    text = markdown(rows, checked, [str(a) for a in argv])
-    if args.md:
-        args.md.write_text(text)
-    else:
-        print(text)
-    return 0
+    return markdown(rows, checked, shown)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return study_script(__doc__, argv, _table)
 
 
 if __name__ == "__main__":
