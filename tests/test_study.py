@@ -620,6 +620,30 @@ def test_dry_run_estimates_and_writes_nothing(checkpoints: Path, tmp_path: Path,
     assert not out.exists()
 
 
+def test_a_slow_crowd_robot_gets_a_note_naming_the_studys_own_desired_speeds(
+        checkpoints: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from scn_mujoco.study.experiments import scenario_seed
+    from scn_mujoco.study.runner import study_scenario
+
+    slow = tmp_path / "slow.xml"  # velocity actuators that cannot ask for more than 0.5 m/s
+    slow.write_text(
+        '<mujoco model="slow"><worldbody><body name="base" pos="0 0 0.15">'
+        '<joint name="jx" type="slide" axis="1 0 0"/><joint name="jy" type="slide" axis="0 1 0"/>'
+        '<joint name="jz" type="hinge" axis="0 0 1"/>'
+        '<geom name="foot" type="cylinder" size="0.2 0.1" mass="10"/></body></worldbody>'
+        '<actuator><velocity joint="jx" kv="500" ctrllimited="true" ctrlrange="-0.5 0.5"/>'
+        '<velocity joint="jy" kv="500" ctrllimited="true" ctrlrange="-0.5 0.5"/></actuator>'
+        "</mujoco>")
+    code, _, err = _cli(_args(tmp_path / "planned", checkpoints, "--dry-run", "--crowd-robot",
+                              str(slow), "--variation", "dataset"), capsys)
+    assert code == 0, err
+    wanted = max(min(p.v0, p.v_max) for s in range(SCENARIOS)
+                 for p in study_scenario("atrium", N, scenario_seed(7, N, s), "dataset").sf_params)
+    note = next(x for x in err.splitlines() if "reaches only" in x)
+    assert "robot 'slow' reaches only 0.50 m/s" in note
+    assert f"asked for up to {wanted:.2f} m/s" in note and wanted != 1.6  # (not the default)
+
+
 def test_dry_run_counts_the_worker_start_up_of_a_pool(checkpoints: Path) -> None:
     """With workers, each phase starts a pool of spawn processes; on a small study that was
     most of the time (estimated 0.1 min, took 13 s), and the estimate left it out."""

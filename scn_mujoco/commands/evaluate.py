@@ -124,16 +124,25 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Scenarios per agent count whose desired speeds the speed note reads (the first ones).
+SPEED_NOTE_SCENARIOS = 50
+
+
 def _note_robots(cfg) -> None:
     """Notes on stderr when the study's robots are slower than its policies ask, or not those
     its models were trained on."""
     from scn_mujoco.constants import ACTION_SPEED
-    from scn_mujoco.controllers.social_force import SocialForceParams
     from scn_mujoco.robots import load_robot, speed_note
+    from scn_mujoco.study.experiments import scenario_seed
+    from scn_mujoco.study.runner import study_scenario
     from scn_mujoco.training.checkpoint import robot_note
 
-    base = SocialForceParams()  # (a social-force crowd asks for its desired speed, others 1.2)
-    crowd = min(base.v0, base.v_max) if cfg.crowd == "sf" else ACTION_SPEED
+    crowd = ACTION_SPEED  # (a social-force crowd asks for its desired speeds, others for 1.2)
+    if cfg.crowd == "sf":  # (the study's own scenarios: with variation each agent has its own)
+        crowd = max(min(p.v0, p.v_max)
+                    for n in cfg.agents for s in range(min(cfg.scenarios, SPEED_NOTE_SCENARIOS))
+                    for p in study_scenario(cfg.arena, n, scenario_seed(cfg.seed, n, s),
+                                            cfg.variation).sf_params)
     # (agent #1 is a planner, and a crowd member in the all-crowd baseline)
     slow = speed_note([load_robot(cfg.robot), load_robot(cfg.crowd_robot)],
                       [max(ACTION_SPEED, crowd), crowd])
