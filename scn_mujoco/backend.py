@@ -26,11 +26,13 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import functools
 import itertools
 import logging
 import multiprocessing as mp
 import os
 import re
+import signal
 import socket
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -188,7 +190,8 @@ def process_map(fn: Callable[[T], R], tasks: Sequence[T], procs: int, *,
     from concurrent.futures.process import BrokenProcessPool
 
     executor = ProcessPoolExecutor(procs, mp_context=mp.get_context("spawn"),
-                                   initializer=initializer)
+                                   initializer=functools.partial(_worker_start, os.getpid(),
+                                                                 initializer))
     todo = iter(tasks)
     window = 2 * max(int(procs), 1)
     finished = False
@@ -222,6 +225,24 @@ def process_map(fn: Callable[[T], R], tasks: Sequence[T], procs: int, *,
             executor.shutdown(wait=True)
         else:
             _stop_now(executor)
+
+
+def _worker_start(parent: int, initializer: Callable[[], None] | None) -> None:
+    """A pool worker's start: end with this process's parent (Linux: ``PR_SET_PDEATHSIG``), so a
+    parent killed outright (SIGKILL, the out-of-memory killer) leaves no workers waiting for
+    tasks for ever; then the pool's own initializer."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # (no prctl: the workers outlive a killed parent)
+            pass
+        if os.getppid() != parent:  # the parent died before the call
+            os._exit(1)
+    if initializer is not None:
+        initializer()
 
 
 def _broken_pool_message(executor: Any, exc: BaseException) -> str:

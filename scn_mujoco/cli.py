@@ -26,10 +26,13 @@ import argparse
 import importlib
 import os
 import re
+import signal
 import sys
+import threading
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from scn_mujoco.errors import ScnError, user_code_frame
 
@@ -210,10 +213,15 @@ def _main(argv: Sequence[str] | None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
         return exc.code if isinstance(exc.code, int) else 2
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         return int(args.func(args) or 0)
+    except Terminated:
+        print(f"scn-mujoco: terminated (SIGTERM){_resume_hint(args)}", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
-        print("scn-mujoco: interrupted", file=sys.stderr)
+        print(f"scn-mujoco: interrupted{_resume_hint(args)}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of stdout left (``| head``): stop quietly, as SIGPIPE
         try:
@@ -227,6 +235,29 @@ def _main(argv: Sequence[str] | None) -> int:
         return _report(exc, debug)
     except Exception as exc:
         return _report(exc, debug)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is: it unwinds as Ctrl-C does (worker pools stopped,
+    locks released, partial outputs kept resumable or removed), where the default action would
+    end this process at once and leave its worker processes running without a parent."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+def _resume_hint(args: argparse.Namespace) -> str:
+    """How an interrupted command goes on, where it can."""
+    command = getattr(args, "command", None)
+    if command in ("evaluate", "sweep"):
+        return ": what finished is kept; run the same command again to go on"
+    if command == "dataset" and getattr(args, "dataset_command", None) == "generate":
+        return ": what finished is kept; run it again with --resume to go on"
+    return ""
 
 
 def _report(exc: BaseException, debug: bool) -> int:
