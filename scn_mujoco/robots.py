@@ -801,13 +801,14 @@ def speed_note(robots, wanted) -> str | None:
     parts = []
     for digest, v in asked.items():
         r = named[digest]
-        if r.top_speed < 0.95 * v:
+        if r.top_speed < 0.95 * min(v, SPEED_CHECK_TARGET):  # (measured up to the target)
             parts.append(f"robot {r.name!r} reaches only {r.top_speed:.2f} m/s (its actuators'"
                          f" ranges or gains), and its agents are asked for up to {v:.2f} m/s")
         if r.speed_swing is not None and r.speed_swing > SPEED_SWING_NOTE * SPEED_CHECK_TARGET:
             parts.append(f"robot {r.name!r} does not hold a steady speed: it swings by"
-                         f" {r.speed_swing:.2f} m/s (an undamped servo? give a position"
-                         " actuator kv)")
+                         f" {r.speed_swing:.2f} m/s (an undamped or unstable servo: a position"
+                         " actuator needs kv; a velocity actuator's gain on the joint is kv x"
+                         " gear^2, which the 0.01 s physics step may not hold)")
     if not parts:
         return None
     return (f"scn-mujoco: note: {'; '.join(parts)} ({SPEED_CHECK_TIME:g} s of a"

@@ -641,6 +641,11 @@ def test_a_robot_its_actuators_cap_below_the_asked_speed_gets_a_note(tmp_path: P
     assert len(err) == 1 and f"asked for up to {sf_speed:.2f} m/s" in err[0], err  # sf's v0
     assert main([*base, "--out", str(tmp_path / "c")]) == 0  # the shipped robot: no note
     assert "note" not in capsys.readouterr().err
+    assert main(["dataset", "generate", "--arena", "hallway", "--agents", "2", "--experiments",
+                 "2", "--robot", str(capped), "--workers", "1", "--no-progress",
+                 "--out", str(tmp_path / "d.h5")]) == 0  # every agent its robot, on social force
+    err = [x for x in capsys.readouterr().err.splitlines() if "note" in x]
+    assert len(err) == 1 and "robot 'capped' reaches only 0.30 m/s" in err[0], err
     assert main([*base, "--robot", str(servo), "--out", str(tmp_path / "d")]) == 0
     err = [x for x in capsys.readouterr().err.splitlines() if "note" in x]
     assert len(err) == 1 and "robot 'servo' does not hold a steady speed" in err[0], err

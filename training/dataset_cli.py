@@ -19,7 +19,7 @@ from scn_mujoco.topology import token_names
 from scn_mujoco.validation import check_path_text, positive_int, probability, seed
 
 from .dataset import Dataset, open_dataset
-from .generate import CHUNK_SIZE, DatasetSpec, generate_dataset
+from .generate import CHUNK_SIZE, DatasetSpec, check_generation, experiment_seed, generate_dataset
 from .windows import LAST_RULES, PROJECT_WINDOWS, WindowSpec
 
 
@@ -76,6 +76,10 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
 def _generate(args: argparse.Namespace) -> int:
     spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed, args.robot,
                        args.explore)
+    check_generation(Path(args.out), spec, args.workers or 1, args.chunk_size, args.max_chunks)
+    slow = _speed_note(spec)  # (after the checks: a refused command prints one line)
+    if slow:
+        print(slow, file=sys.stderr)
     r = generate_dataset(args.out, spec, workers=args.workers, resume=args.resume,
                          chunk_size=args.chunk_size, progress=not args.no_progress,
                          max_chunks=args.max_chunks, backend=spec_from_args(args))
@@ -87,6 +91,21 @@ def _generate(args: argparse.Namespace) -> int:
         print(f"{spec.name}: wrote {r.experiments_written} experiments to {r.path} in "
               f"{r.seconds:.1f} s ({rate}); run again with --resume to finish")
     return 0
+
+
+def _speed_note(spec: DatasetSpec) -> str | None:
+    """The robots' speed note for a generation: every agent runs social force, asking for its
+    desired speed (the first 50 experiments' scenarios)."""
+    from scn_mujoco.arenas import make_arena
+    from scn_mujoco.robots import load_robot, speed_note
+    from scn_mujoco.scenarios import scenario_from_seed
+
+    arena = make_arena(spec.arena)
+    wanted = max(min(p.v0, p.v_max) for e in range(min(spec.n_experiments, 50))
+                 for p in scenario_from_seed(arena, spec.n_agents,
+                                             experiment_seed(spec.seed, e)).sf_params)
+    robot = load_robot(spec.robot)
+    return speed_note([robot], [wanted])
 
 
 def info_markdown(ds: Dataset, windows: WindowSpec = PROJECT_WINDOWS) -> str:

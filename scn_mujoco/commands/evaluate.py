@@ -69,8 +69,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=positive_int, default=None,
                    help="simulation processes (default: the number of CPU cores)")
     p.add_argument("--checkpoint-dir", default=None,
-                   help="folder with scn_n{n}_action and scn_n{n}_context checkpoints"
-                        " (default: the shipped assets/models)")
+                   help="folder with scn_n{n}_action (SCN's P(tau | M, a)), scn_n{n}_context"
+                        " and scn_n{n-1}_context (the evaluation models of the full and the"
+                        " reduced scenes) checkpoints for every agent count n (default: the"
+                        " shipped assets/models; the README's \"Models for your own robot\""
+                        " lists the steps)")
     p.add_argument("--max-steps", type=positive_int, default=None,
                    help=f"time limit in control steps of {DT} s"
                         f" (default {round(TIME_LIMIT / DT)} = {TIME_LIMIT:.0f} s)")
