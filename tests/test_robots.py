@@ -488,8 +488,10 @@ def test_scn_with_a_robot_its_model_was_not_trained_on_gets_a_note(tmp_path: Pat
     assert main([*base, "--robot", str(robot), "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [next(x for x in err if x.startswith("scn-mujoco: note:"))], err
-    assert ("the SCN model was trained on data of robot(s) 'disc'; this run uses 'boxy'"
-            in err[0]), err  # (once, before the run: not per step or per scenario)
+    digest = load_robot(robot).digest
+    assert (f"the SCN model: scn_n3_action.safetensors was trained on data of 'disc', not of"
+            f" 'boxy' ({digest[:12]}, agent #1)" in err[0]), err  # (once, before the run)
+    assert "give the crowd agent #1's robot to match" in err[0]  # (agent #1 boxy, crowd disc)
     assert main([*base, "--out", str(tmp_path / "b")]) == 0  # the shipped robot: no note
     assert "note" not in capsys.readouterr().err
     # a checkpoint that records its datasets' robot by sha256 is matched by contents, not name
@@ -504,13 +506,20 @@ def test_scn_with_a_robot_its_model_was_not_trained_on_gets_a_note(tmp_path: Pat
     edited.parent.mkdir()
     edited.write_text(robot_xml(PLANAR + GEOM.replace('mass="10"', 'mass="12"')))
     note = robot_note([side], [load_robot(edited)])
-    assert note is not None and "other contents than the file of that name trained on" in note
+    assert note is not None and "other contents than the file of that name" in note, note
     # each model on its own: one trained on this robot does not hide one trained on disc
     shipped = default_checkpoint_path(3, with_action=True)
-    note = robot_note([side, shipped], [spec], what="the models were")
-    assert note is not None and f"the models were ({shipped.name}) trained on" in note, note
-    note = robot_note([side, shipped], [spec, disc], what="the models were")  # each its own
+    note = robot_note([side, shipped], [spec], what="the models")
+    assert note is not None and (f"the models: {shipped.name} was trained on data of 'disc',"
+                                 f" not of 'boxy'") in note, note
+    assert side.with_suffix(".safetensors").name not in note  # (trained on boxy: not named)
+    note = robot_note([side, shipped], [spec, disc], what="the models",
+                      roles=("agent #1", "the crowd"))  # each model its own robots
     assert note is not None and "other contents" not in note, note  # (neither was edited)
+    assert (f"m.safetensors was trained on data of 'boxy', not of 'disc' ({disc.digest[:12]},"
+            " the crowd)") in note, note
+    assert (f"{shipped.name} was trained on data of 'disc', not of 'boxy' ({spec.digest[:12]},"
+            " agent #1)") in note, note
     # a checkpoint that records no robot (trained from Python without identity): unknown
     side.write_text(json.dumps({"datasets": [{"name": "X_C,3", "n_train": 10}]}))
     assert robot_note([side], [spec]) is None

@@ -642,6 +642,15 @@ def test_a_slow_crowd_robot_gets_a_note_naming_the_studys_own_desired_speeds(
     note = next(x for x in err.splitlines() if "reaches only" in x)
     assert "robot 'slow' reaches only 0.50 m/s" in note
     assert f"asked for up to {wanted:.2f} m/s" in note and wanted != 1.6  # (not the default)
+    out = tmp_path / "kept"  # the study keeps its notes in its report
+    code, _, err = _cli([*_args(out, checkpoints, "--crowd-robot", str(slow), "--variation",
+                                "dataset", "--max-steps", "30"), "--planner", "straight"],
+                        capsys)
+    assert code == 0, err
+    report = json.loads((out / "report.json").read_text())
+    assert [n for n in report["notes"] if "reaches only" in n] == [
+        note.removeprefix("scn-mujoco: note: ")]
+    assert f"Notes:\n\n- {report['notes'][0]}" in (out / "report.md").read_text()
 
 
 def test_dry_run_counts_the_worker_start_up_of_a_pool(checkpoints: Path) -> None:

@@ -509,20 +509,43 @@ def robots_not_trained_on(paths: Sequence[str | os.PathLike[str]],
 
 
 def robot_note(paths: Sequence[str | os.PathLike[str]], robots: Sequence[Any],
-               what: str = "the SCN model was") -> str | None:
+               what: str = "the SCN model", roles: Sequence[str] | None = None) -> str | None:
     """A one-line note when agents here use a robot that a model of ``paths`` was not trained
-    on (its predictions then describe crowds of other bodies and controllers), else None."""
+    on (its predictions then describe crowds of other bodies and controllers), else None.
+
+    Args:
+        paths: the checkpoints the run uses.
+        robots: the run's robots (:class:`~scn_mujoco.robots.RobotSpec`), one per role.
+        what: what the models are, for the note ("the SCN model", "the study's models").
+        roles: who uses each of ``robots`` ("agent #1", "the crowd"), parallel to it; None:
+            the robots are named without roles.
+    """
     found = robots_not_trained_on(paths, robots)
     if not found:
         return None
-    trained = sorted({name for _, names, _ in found for name in names})
-    missing = list({r.digest: r for _, _, rs in found for r in rs}.values())
-    # edited: a model that lacks it was trained on a file of its name (other contents)
-    edited = {r.digest for _, names, rs in found for r in rs if r.name in names}
-    other = "; other contents than the file of that name trained on"
-    shown = ", ".join(f"{r.name!r} ({r.digest[:12]}{other if r.digest in edited else ''})"
-                      for r in missing)
-    models = "" if len(found) == len(paths) else f" ({', '.join(p.name for p, _, _ in found)})"
-    return (f"scn-mujoco: note: {what}{models} trained on data of robot(s)"
-            f" {', '.join(map(repr, trained))}; this run uses {shown}, so predictions may not"
-            " carry over (models for this robot: `dataset generate --robot`, then `train`)")
+    who: dict[str, list[str]] = {}
+    for i, robot in enumerate(robots):
+        if roles is not None and roles[i] not in who.get(robot.digest, []):
+            who.setdefault(robot.digest, []).append(roles[i])
+    groups: dict[tuple[tuple[str, ...], tuple[str, ...]], list[str]] = {}
+    shown: dict[str, Any] = {}
+    for path, names, missing in found:
+        key = (tuple(names), tuple(r.digest for r in missing))
+        groups.setdefault(key, []).append(checkpoint_paths(path)[0].name)
+        shown.update({r.digest: r for r in missing})
+    parts = []
+    for (names, digests), files in groups.items():
+        def label(d: str, names: tuple[str, ...] = names) -> str:
+            r = shown[d]
+            other = ", other contents than the file of that name" if r.name in names else ""
+            role = f", {' and '.join(who[d])}" if who.get(d) else ""
+            return f"{r.name!r} ({d[:12]}{other}{role})"
+
+        verb = "was" if len(files) == 1 else "were"
+        parts.append(f"{', '.join(files)} {verb} trained on data of {', '.join(map(repr, names))},"
+                     f" not of {', '.join(label(d) for d in digests)}")
+    mixed = ("" if roles is None or len({r.digest for r in robots}) == 1 else
+             "; a dataset has one robot for every agent, so no model is trained on a scene of"
+             " two robots: give the crowd agent #1's robot to match")
+    return (f"scn-mujoco: note: {what}: {'; '.join(parts)}; predictions may not carry over"
+            f" (models for a robot: the README's \"Models for your own robot\"){mixed}")

@@ -127,33 +127,10 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
-#: Scenarios per agent count whose desired speeds the speed note reads (the first ones).
-SPEED_NOTE_SCENARIOS = 50
-
-
 def _note_robots(cfg) -> None:
-    """Notes on stderr when the study's robots are slower than its policies ask, or not those
-    its models were trained on."""
-    from scn_mujoco.constants import ACTION_SPEED
-    from scn_mujoco.robots import load_robot, speed_note
-    from scn_mujoco.study.experiments import scenario_seed
-    from scn_mujoco.study.runner import study_scenario
-    from scn_mujoco.training.checkpoint import robot_note
+    """The study's notes on stderr (:func:`scn_mujoco.study.notes.study_notes`): robots slower
+    than their policies ask, or not those its models were trained on."""
+    from scn_mujoco.study.notes import study_notes
 
-    crowd = ACTION_SPEED  # (a social-force crowd asks for its desired speeds, others for 1.2)
-    if cfg.crowd == "sf":  # (the study's own scenarios: with variation each agent has its own)
-        crowd = max(min(p.v0, p.v_max)
-                    for n in cfg.agents for s in range(min(cfg.scenarios, SPEED_NOTE_SCENARIOS))
-                    for p in study_scenario(cfg.arena, n, scenario_seed(cfg.seed, n, s),
-                                            cfg.variation).sf_params)
-    # (agent #1 is a planner, and a crowd member in the all-crowd baseline)
-    slow = speed_note([load_robot(cfg.robot), load_robot(cfg.crowd_robot)],
-                      [max(ACTION_SPEED, crowd), crowd])
-    if slow:
-        print(slow, file=sys.stderr)
-    models = [*(cfg.action_checkpoint(n) for n in (cfg.agents if cfg.uses_scn else ())),
-              *(cfg.context_checkpoint(m) for m in cfg.context_sizes())]
-    note = robot_note(models, [load_robot(cfg.robot), load_robot(cfg.crowd_robot)],
-                      what="the study's SCN and evaluation models were")
-    if note:
+    for note in study_notes(cfg):
         print(note, file=sys.stderr)

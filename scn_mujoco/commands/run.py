@@ -135,7 +135,13 @@ def prepare(args: argparse.Namespace) -> tuple[Episode, dict | None]:
     if model is not None:
         from scn_mujoco.training.checkpoint import robot_note
 
-        note = robot_note([model["path"]], episode.robots)
+        agents: dict[str, list[int]] = {}  # robot -> its agents (1-based)
+        for i, robot in enumerate(episode.robots):
+            agents.setdefault(robot.digest, []).append(i + 1)
+        firsts = [next(r for r in episode.robots if r.digest == d) for d in agents]
+        roles = [("agent #" if len(a) == 1 else "agents #") + ", #".join(map(str, a))
+                 for a in agents.values()]
+        note = robot_note([model["path"]], firsts, roles=roles)
         if note:
             print(note, file=sys.stderr)
     return episode, video

@@ -24,6 +24,7 @@ from scn_mujoco.trajectory import save_npz_atomic
 from .analysis import ScenarioJob, analyse_cell, scenario_rows
 from .config import StudyConfig, check_checkpoints, check_out_dir, config_record, prepare_out_dir
 from .figures import write_figures
+from .notes import study_notes
 from .report import build_report, write_report
 from .runner import ScenarioTask, parallel_map, result_path, run_tasks
 
@@ -84,6 +85,7 @@ def make_report(cfg: StudyConfig, out: Path, record: dict[str, Any], *, workers:
                                              arrival=arrival, crowd=cfg.crowd)
             i += cfg.scenarios
     report = build_report(cells, record, cfg.planners)
+    report["notes"] = [note.removeprefix("scn-mujoco: note: ") for note in study_notes(cfg)]
     write_samples(out, cells)
     figures = write_figures(cells, cfg.planners, cfg.arena, out)
     write_report(out, report, figures)

@@ -324,6 +324,9 @@ def render_markdown(report: Mapping[str, Any], figures: Mapping[str, str]) -> st
     ]
     lines += [f"- `{k}`: `{v['file']}`, sha256 `{v['sha256']}`"
               for k, v in report["models"].items()]
+    if report.get("notes"):  # (what evaluate printed about the robots, kept)
+        lines += ["", "Notes:", ""]
+        lines += [f"- {note}" for note in report["notes"]]
     lines += ["", "Definitions:", ""]
     lines += [f"- {k}: {v}" for k, v in cfg["definitions"].items()]
     lines += [""]
