@@ -122,6 +122,16 @@ def test_accuracy_report_names_its_protocol_and_the_action_information(
     md = (tmp_path / "r.md").read_text()  # the markdown names both models and the gain
     assert f"checkpoint {act}" in md and f"context model {ctx}" in md
     assert f"info_gain_nats {r['info_gain_nats']:.3f}" in md
+    # an existing report is refused without --overwrite, and left as it was
+    again = ["model", "evaluate", "--agents", "2", "--dataset", str(tiny), "--checkpoint",
+             str(act), "--stride", "2", "--json", str(out)]
+    before = out.read_bytes()
+    capsys.readouterr()
+    assert main(again) == 2
+    assert f"--json {out} exists; pass --overwrite" in capsys.readouterr().err
+    assert out.read_bytes() == before
+    assert main([*again, "--overwrite"]) == 0
+    assert json.loads(out.read_text())["windows"]["stride"] == 2
 
 
 def test_evaluate_shows_stage_bars_and_its_gain_equals_the_direct_computation(
@@ -560,3 +570,19 @@ def test_overwrite_replaces_a_checkpoint_only_when_the_new_run_writes(
     replaced, fresh = load_file(str(out)), load_file(str(again))
     assert replaced.keys() == fresh.keys()
     assert all(np.array_equal(replaced[k], fresh[k]) for k in fresh)
+
+
+def test_a_run_stopped_mid_epoch_labels_its_losses_as_the_checkpoint_does(
+        tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    out = tmp_path / "mid.safetensors"
+    assert _train(tiny, out, "--max-steps", "4") == 0  # epoch 2 of 3-step epochs, unfinished
+    printed = capsys.readouterr().out
+    metrics = read_metadata(out)["metrics"]
+    assert metrics["partial_epoch"] and metrics["partial_epoch_loss"] is not None
+    assert (f"loss {metrics['partial_epoch_loss']:.4f} in the unfinished epoch so far,"
+            f" {metrics['final_train_loss']:.4f} in the last full epoch") in printed, printed
+    done = tmp_path / "done.safetensors"
+    assert _train(tiny, done) == 0
+    metrics = read_metadata(done)["metrics"]
+    assert metrics["partial_epoch_loss"] is None
+    assert f"final loss {metrics['final_train_loss']:.4f}" in capsys.readouterr().out

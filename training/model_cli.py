@@ -143,6 +143,8 @@ def add_model_parsers(sub: argparse._SubParsersAction) -> None:
                         "(default 1,000; 0: skip)")
     e.add_argument("--json", default=None, help="write the report as JSON here")
     e.add_argument("--markdown", default=None, help="write the tables as markdown here")
+    e.add_argument("--overwrite", action="store_true",
+                   help="replace an existing --json or --markdown file (else refused)")
     e.add_argument("--no-progress", "--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=handle_evaluate)
 
@@ -462,9 +464,16 @@ def handle_train(args: argparse.Namespace) -> int:
                    max_train_s=args.max_train_s, device=device, progress=not args.no_progress,
                    stop_signals=(signal.SIGINT, signal.SIGTERM))
     why = _STOPPED.get(result.stopped, result.stopped)
+    partial = result.metrics.get("partial_epoch_loss")
+    full = result.metrics.get("final_train_loss")
+    if partial is None:
+        loss = f"final loss {result.final_loss:.4f}"
+    else:  # (the checkpoint's final_train_loss is the last full epoch's: both, labelled)
+        loss = f"loss {partial:.4f} in the unfinished epoch so far" + (
+            f", {full:.4f} in the last full epoch" if full is not None and math.isfinite(full)
+            else "")
     print(f"trained {result.epochs} epoch{'' if result.epochs == 1 else 's'}, {result.steps}"
-          f" step{'' if result.steps == 1 else 's'} ({why}); final loss"
-          f" {result.final_loss:.4f}; checkpoint {result.path}")
+          f" step{'' if result.steps == 1 else 's'} ({why}); {loss}; checkpoint {result.path}")
     if result.stopped == "interrupted":
         print(f"scn-mujoco: interrupted; saved after step {result.steps}: continue with"
               f" `scn-mujoco train --out {out} --resume`", file=sys.stderr)
@@ -505,6 +514,9 @@ def handle_evaluate(args: argparse.Namespace) -> int:
     for option, target in (("--json", args.json), ("--markdown", args.markdown)):
         if target:
             check_output_file(target, option)
+            if not args.overwrite and (Path(target).exists() or Path(target).is_symlink()):
+                raise ConfigError(f"{option} {target} exists; pass --overwrite to replace it, or"
+                                  " choose another file")
     windows = WindowSpec(stride=args.stride, last=args.windows)
     # --no-action names a context model; without it --checkpoint may be either kind
     model, meta = load_checkpoint(path, expect_n=args.agents, expect_action=False

@@ -386,7 +386,9 @@ class _Run:
         """The metrics recorded in the checkpoint and returned."""
         s = self.state
         last = s.history[-1]["loss"] if s.history else math.nan
-        return {"final_train_loss": last, "epochs": s.epoch, "steps": s.steps,
+        partial = s.loss_sum / max(s.count, 1) if s.batch > 0 else None
+        return {"final_train_loss": last, "partial_epoch_loss": partial,
+                "epochs": s.epoch, "steps": s.steps,
                 "wall_s": s.wall_s, "examples_per_s": s.examples_seen / max(s.train_s, 1e-9),
                 "test": self.test_reports, "val_at_stop": self.val_reports,
                 "stopped": self.stopped_why or s.stopped,
