@@ -586,3 +586,24 @@ def test_a_run_stopped_mid_epoch_labels_its_losses_as_the_checkpoint_does(
     metrics = read_metadata(done)["metrics"]
     assert metrics["partial_epoch_loss"] is None
     assert f"final loss {metrics['final_train_loss']:.4f}" in capsys.readouterr().out
+
+
+def test_model_evaluate_names_the_datasets_robot_and_notes_models_of_another(
+        tmp_path: Path, capsys: pytest.CaptureFixture):
+    import json
+
+    robot = tmp_path / "puck.xml"  # the shipped disc's physics under another name and file
+    disc = Path(__file__).resolve().parents[1] / "assets" / "robots" / "disc.xml"
+    robot.write_text(disc.read_text().replace('model="disc"',
+                                                                      'model="puck"'))
+    data = tmp_path / "p2.h5"
+    generate_dataset(data, DatasetSpec("atrium", 2, 8, 3, robot=str(robot)), workers=1,
+                     progress=False)
+    out = tmp_path / "r.json"
+    assert main(["model", "evaluate", "--agents", "2", "--dataset", str(data), "--no-action",
+                 "--no-progress", "--json", str(out)]) == 0  # the shipped (disc) model
+    err = capsys.readouterr().err
+    assert ("the models scoring X_C,2" in err and "scn_n2_context.safetensors was trained on"
+            " data of 'disc', not of 'puck'") in err, err
+    r = json.loads(out.read_text())["datasets"]["X_C,2"]
+    assert r["robot"] == str(robot) and len(r["robot_sha256"]) == 64

@@ -533,6 +533,20 @@ def handle_evaluate(args: argparse.Namespace) -> int:
         with _bar(f"{ds.name} accuracy", len(ex), args.no_progress) as step:
             r = accuracy_report(model, ex.inputs, ex.tokens, progress=step)
         r["windows"] = windows.to_dict()
+        r["robot"] = str(ds.attrs.get("robot", ""))  # (the dataset's; a note when the models
+        r["robot_sha256"] = ds.attrs.get("robot_sha256")  # were trained on another)
+        if isinstance(r["robot_sha256"], str):
+            from types import SimpleNamespace
+
+            from scn_mujoco.training.checkpoint import robot_note
+
+            note = robot_note([p for p in (path, context_path) if p is not None],
+                              [SimpleNamespace(name=Path(r["robot"]).stem,
+                                               digest=r["robot_sha256"])],
+                              what=f"the models scoring {ds.name} ({ds.path})",
+                              roles=("the dataset's agents",))
+            if note:
+                print(note, file=sys.stderr)
         r["mean_log_prob_nats"] = None
         if len(ex):
             with _bar(f"{ds.name} log P", len(ex), args.no_progress) as step:
