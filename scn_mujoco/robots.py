@@ -650,6 +650,8 @@ def _planar_reach(model: mujoco.MjModel, data: mujoco.MjData, g: int, centre: np
     return float(np.linalg.norm(pos[:2] - centre)) + float(model.geom_rbound[g])
 
 
+#: Physics steps between the dry run's checks for warnings and non-finite states.
+_CHECK_EVERY = 10
 #: The controllers' tracking period for motors and position actuators [s]
 #: (:class:`controllers.actuation.ActuatorDriver`).
 TRACKING_PERIOD = 0.02
@@ -687,26 +689,30 @@ def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, sec
     q0 = float(data.qpos[qadr])
     ref = q0 + (kv / kp * target if abs(kp) > 1e-12 else 0.0)
     speeds = np.empty(max(1, round(seconds / PHYSICS_TIMESTEP)))
+    ctrl, qpos, qvel = data.ctrl, data.qpos, data.qvel  # (views: each access builds a new one)
+    kind = spec.actuator_kind
     for k in range(len(speeds)):
-        if spec.actuator_kind == ACTUATOR_VELOCITY:
-            data.ctrl[act] = target * gear
-        elif spec.actuator_kind == ACTUATOR_POSITION:
+        if kind == ACTUATOR_VELOCITY:
+            ctrl[act] = target * gear
+        elif kind == ACTUATOR_POSITION:
             ref += target * PHYSICS_TIMESTEP
-            data.ctrl[act] = ref * gear
+            ctrl[act] = ref * gear
         elif k % period == 0:
-            force = inertia * (target - float(data.qvel[vadr])) / h + damping * target
-            data.ctrl[act] = force / gear
+            ctrl[act] = (inertia * (target - qvel[vadr]) / h + damping * target) / gear
         mujoco.mj_step(model, data)
-        warned = warning_names(data)
-        if warned or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-            shown = ", ".join(warned) if warned else "a non-finite state"
-            message = last_warning_message()
-            shown += f" ({name_dofs(data, message)})" if message else ""
-            raise RobotContractError(
-                f"{where}: fails the dry run: {what} gave {shown} after"
-                f" {(k + 1) * PHYSICS_TIMESTEP:.2f} s (unstable physics: check gear, kv/kp,"
-                " damping, masses)")
-        speeds[k] = data.qvel[vadr]
+        speeds[k] = qvel[vadr]
+        if k % _CHECK_EVERY == _CHECK_EVERY - 1 or k == len(speeds) - 1:
+            # (MuJoCo's warning counters and a non-finite state persist: checking every few
+            # steps finds them, to within that many steps)
+            warned = warning_names(data)
+            if warned or not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+                shown = ", ".join(warned) if warned else "a non-finite state"
+                message = last_warning_message()
+                shown += f" ({name_dofs(data, message)})" if message else ""
+                raise RobotContractError(
+                    f"{where}: fails the dry run: {what} gave {shown} within"
+                    f" {(k + 1) * PHYSICS_TIMESTEP:.2f} s (unstable physics: check gear,"
+                    " kv/kp, damping, masses)")
     return float(data.qpos[qadr] - q0), speeds
 
 
