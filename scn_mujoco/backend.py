@@ -35,6 +35,7 @@ import re
 import signal
 import socket
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -401,6 +402,10 @@ class RayBackend(Backend):
                 kwargs["num_cpus"] = workers if workers is not None else (os.cpu_count() or 1)
             else:
                 check_reachable(address)
+            # ray.init installs a SIGTERM handler (sys.exit(15)) that stays after shutdown: the
+            # command's own (scn_mujoco.cli: stop as Ctrl-C does) is put back
+            main = threading.current_thread() is threading.main_thread()
+            previous = signal.getsignal(signal.SIGTERM) if main else None
             try:
                 # "local": a new instance even when RAY_ADDRESS or a `ray start` is around.
                 self._ray.init(address=address or "local", **kwargs)
@@ -408,6 +413,9 @@ class RayBackend(Backend):
                 where = f"at {address}" if address else "locally"
                 first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
                 raise BackendError(f"cannot start or reach Ray {where}: {first}") from None
+            finally:
+                if main and previous is not None:
+                    signal.signal(signal.SIGTERM, previous)
             self._owns = True
         self._remote = self._ray.remote(num_cpus=1, max_retries=max_retries,
                                         retry_exceptions=False)(_ray_call)

@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from scn_mujoco.errors import ScnError, user_code_frame
+from scn_mujoco.errors import ScnError, Terminated, user_code_frame
 
 # Subcommand modules, in the order they are listed by ``--help``.
 _COMMAND_MODULES = (
@@ -240,12 +240,6 @@ def _main(argv: Sequence[str] | None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the command is: it unwinds as Ctrl-C does (worker pools stopped,
-    locks released, partial outputs kept resumable or removed), where the default action would
-    end this process at once and leave its worker processes running without a parent."""
-
-
 def _terminate(signum: int, frame: Any) -> None:
     raise Terminated
 
@@ -257,6 +251,10 @@ def _resume_hint(args: argparse.Namespace) -> str:
         return ": what finished is kept; run the same command again to go on"
     if command == "dataset" and getattr(args, "dataset_command", None) == "generate":
         return ": what finished is kept; run it again with --resume to go on"
+    out = getattr(args, "out", None)
+    if command == "train" and isinstance(out, str) and Path(out).is_file():
+        return (": the last checkpoint is kept; continue with `scn-mujoco train --out"
+                f" {out} --resume`")
     return ""
 
 

@@ -137,3 +137,10 @@ class PluginExit(Exception):
     reported as the SystemExit it was."""
 
     shown_as = "SystemExit"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is (``scn_mujoco.cli`` installs the handler): it unwinds
+    as Ctrl-C does (worker pools stopped, locks released, partial outputs kept resumable or
+    removed), where the default action would end the process at once and leave its worker
+    processes running without a parent."""

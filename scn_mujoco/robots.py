@@ -702,8 +702,9 @@ def _push(model: mujoco.MjModel, spec: RobotSpec, jname: str, target: float, sec
         mujoco.mj_step(model, data)
         speeds[k] = qvel[vadr]
         if k % _CHECK_EVERY == _CHECK_EVERY - 1 or k == len(speeds) - 1:
-            # (MuJoCo's warning counters and a non-finite state persist: checking every few
-            # steps finds them, to within that many steps)
+            # (a bad state makes MuJoCo reset the data and count a warning, which stays until
+            # the next reset: checking every few steps finds it, though the name and time
+            # shown may be a later warning's within those steps)
             warned = warning_names(data)
             if warned or not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
                 shown = ", ".join(warned) if warned else "a non-finite state"

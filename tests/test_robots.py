@@ -491,7 +491,7 @@ def test_scn_with_a_robot_its_model_was_not_trained_on_gets_a_note(tmp_path: Pat
     digest = load_robot(robot).digest
     assert (f"the SCN model: scn_n3_action.safetensors was trained on data of 'disc', not of"
             f" 'boxy' ({digest[:12]}, agent #1)" in err[0]), err  # (once, before the run)
-    assert "give the crowd agent #1's robot to match" in err[0]  # (agent #1 boxy, crowd disc)
+    assert "models match only when every agent runs the robot" in err[0]  # (boxy among disc)
     assert main([*base, "--out", str(tmp_path / "b")]) == 0  # the shipped robot: no note
     assert "note" not in capsys.readouterr().err
     # a checkpoint that records its datasets' robot by sha256 is matched by contents, not name

@@ -29,6 +29,14 @@ def _children(pid: int) -> set[int]:
     return found
 
 
+def _cmdline(pid: int) -> bytes:
+    """A process's command line (empty once it is gone)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def _alive(pids: set[int]) -> set[int]:
     alive = set()
     for pid in pids:
@@ -49,8 +57,7 @@ def _start(tmp_path: Path) -> tuple[subprocess.Popen, set[int]]:
     deadline = time.monotonic() + 120
     workers: set[int] = set()
     while time.monotonic() < deadline and proc.poll() is None:
-        workers = {p for p in _children(proc.pid)
-                   if b"multiprocessing" in Path(f"/proc/{p}/cmdline").read_bytes()}
+        workers = {p for p in _children(proc.pid) if b"spawn_main" in _cmdline(p)}
         if len(workers) >= 2 and (tmp_path / "g.h5.partial").exists():
             time.sleep(1.0)
             break

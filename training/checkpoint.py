@@ -529,9 +529,11 @@ def robot_note(paths: Sequence[str | os.PathLike[str]], robots: Sequence[Any],
             who.setdefault(robot.digest, []).append(roles[i])
     groups: dict[tuple[tuple[str, ...], tuple[str, ...]], list[str]] = {}
     shown: dict[str, Any] = {}
-    for path, names, missing in found:
+    files = [checkpoint_paths(path)[0] for path, _, _ in found]
+    bare = [f.name for f in files]  # (two files of one name are shown with their folders)
+    for (_, names, missing), f in zip(found, files, strict=True):
         key = (tuple(names), tuple(r.digest for r in missing))
-        groups.setdefault(key, []).append(checkpoint_paths(path)[0].name)
+        groups.setdefault(key, []).append(f.name if bare.count(f.name) == 1 else str(f))
         shown.update({r.digest: r for r in missing})
     parts = []
     for (names, digests), files in groups.items():
@@ -546,6 +548,7 @@ def robot_note(paths: Sequence[str | os.PathLike[str]], robots: Sequence[Any],
                      f" not of {', '.join(label(d) for d in digests)}")
     mixed = ("" if roles is None or len({r.digest for r in robots}) == 1 else
              "; a dataset has one robot for every agent, so no model is trained on a scene of"
-             " two robots: give the crowd agent #1's robot to match")
+             " two robots: models match only when every agent runs the robot they were"
+             " trained on")
     return (f"scn-mujoco: note: {what}: {'; '.join(parts)}; predictions may not carry over"
             f" (models for a robot: the README's \"Models for your own robot\"){mixed}")

@@ -19,7 +19,7 @@ from scn_mujoco.topology import token_names
 from scn_mujoco.validation import check_path_text, positive_int, probability, seed
 
 from .dataset import Dataset, open_dataset
-from .generate import CHUNK_SIZE, DatasetSpec, check_generation, experiment_seed, generate_dataset
+from .generate import CHUNK_SIZE, DatasetSpec, experiment_seed, generate_dataset
 from .windows import LAST_RULES, PROJECT_WINDOWS, WindowSpec
 
 
@@ -76,13 +76,15 @@ def add_dataset_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
 def _generate(args: argparse.Namespace) -> int:
     spec = DatasetSpec(args.arena, args.agents, args.experiments, args.seed, args.robot,
                        args.explore)
-    check_generation(Path(args.out), spec, args.workers or 1, args.chunk_size, args.max_chunks)
-    slow = _speed_note(spec)  # (after the checks: a refused command prints one line)
-    if slow:
-        print(slow, file=sys.stderr)
+    def notes() -> None:  # (once every check passed: a refused command prints one line)
+        slow = _speed_note(spec)
+        if slow:
+            print(slow, file=sys.stderr)
+
     r = generate_dataset(args.out, spec, workers=args.workers, resume=args.resume,
                          chunk_size=args.chunk_size, progress=not args.no_progress,
-                         max_chunks=args.max_chunks, backend=spec_from_args(args))
+                         max_chunks=args.max_chunks, backend=spec_from_args(args),
+                         on_start=notes)
     rate = f"{r.experiments_per_s:.1f} experiments/s" if r.experiments_written else "nothing to do"
     if r.complete:
         print(f"{spec.name}: {r.path} complete; this run wrote {r.experiments_written} experiments"

@@ -474,6 +474,7 @@ def generate_dataset(
     max_chunks: int | None = None,
     on_chunk: Callable[[ChunkResult], None] | None = None,
     backend: BackendSpec | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> GenerationResult:
     """Generate (or finish) the dataset ``spec`` at ``path``.
 
@@ -487,6 +488,9 @@ def generate_dataset(
         max_chunks: stop after writing this many chunks (incremental runs, tests); the partial
             file is then left for ``resume``.
         on_chunk: called with each chunk after it is written and marked done.
+        on_start: called once every check has passed and the lock is held, before the first
+            chunk runs (not when there is nothing to do): the CLI's notes go there, so that a
+            refused command prints only its error.
         backend: ``ray`` runs the chunks as Ray tasks (:mod:`scn_mujoco.backend`; ``workers``
             sizes a private instance); None or ``local``: the process pool below.
 
@@ -503,7 +507,7 @@ def generate_dataset(
         backend.preflight()
     with output_lock(path, "--out"):
         return _generate_locked(path, spec, workers, resume, chunk_size, progress, max_chunks,
-                                on_chunk, backend)
+                                on_chunk, backend, on_start)
 
 
 def _generate_locked(
@@ -516,6 +520,7 @@ def _generate_locked(
     max_chunks: int | None,
     on_chunk: Callable[[ChunkResult], None] | None,
     backend: BackendSpec | None,
+    on_start: Callable[[], None] | None = None,
 ) -> GenerationResult:
     """:func:`generate_dataset` once the checks passed and the output's lock is held."""
     arena = make_arena(spec.arena)
@@ -549,6 +554,8 @@ def _generate_locked(
         todo = [(a, b) for a, b in chunk_ranges(spec.n_experiments, c) if not done[a:b].all()]
         if max_chunks is not None:
             todo = todo[:max_chunks]
+        if todo and on_start is not None:
+            on_start()
         bar = tqdm(total=sum(b - a for a, b in todo), unit="exp", desc=spec.name,
                    disable=not progress, smoothing=0.05, dynamic_ncols=True)
         with bar, contextlib.closing(_results(spec, todo, workers, backend)) as results:

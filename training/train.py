@@ -54,7 +54,14 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from scn_mujoco.errors import CheckpointError, ConfigError, DatasetError, ScnError, TrainingError
+from scn_mujoco.errors import (
+    CheckpointError,
+    ConfigError,
+    DatasetError,
+    ScnError,
+    Terminated,
+    TrainingError,
+)
 
 from .accuracy import accuracy_report
 from .checkpoint import checkpoint_paths, load_checkpoint, load_optimizer_state, save_checkpoint
@@ -456,8 +463,8 @@ class _Run:
             return
 
         def first(signum: int, frame: Any) -> None:
-            if self.interrupted:
-                raise KeyboardInterrupt
+            if self.interrupted:  # (the second: at once, unsaved)
+                raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
             self.signal = signum
             what = signal.Signals(signum).name if signum != signal.SIGINT else "Ctrl-C"
             print(f"scn-mujoco: {what}: stopping after this step to save a resumable checkpoint"
