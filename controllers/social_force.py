@@ -59,6 +59,11 @@ class SocialForceParams:
             if not np.isfinite(value) or (value <= 0 and f.name not in ("c",)) or value < 0:
                 raise ConfigError(f"social-force parameter {f.name} must be positive, got {value}")
 
+    @property
+    def desired_speed(self) -> float:
+        """The speed [m/s] the agent drives at when free: its desired speed, under its cap."""
+        return min(self.v0, self.v_max)
+
     def perturbed(self, rng: np.random.Generator, spread: float) -> SocialForceParams:
         """A copy with every parameter but c and phi multiplied by N(1, spread), clipped > 0.3."""
         keep = {"c", "phi"}

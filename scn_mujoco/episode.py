@@ -200,7 +200,7 @@ def build_episode(config: RunConfig, *, scenario: Scenario | None = None,
 def speed_note(episode: Episode) -> str | None:
     """:func:`scn_mujoco.robots.speed_note` for ``episode``: a social-force agent asks for its
     desired speed (capped at its v_max), every other policy for the planners' 1.2 m/s."""
-    wanted = [min(p.v0, p.v_max) if name == "sf" else ACTION_SPEED
+    wanted = [p.desired_speed if name == "sf" else ACTION_SPEED
               for name, p in zip(episode.names, episode.scenario.sf_params, strict=True)]
     return robot_speed_note(episode.robots, wanted)
 

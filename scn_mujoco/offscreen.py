@@ -37,6 +37,11 @@ MAX_GEOM = 10_000
 _EGL_PID: int | None = None
 
 
+def gl_platform() -> str:
+    """The offscreen GL platform in use: ``MUJOCO_GL`` (lower case), ``egl`` when unset."""
+    return (os.environ.get("MUJOCO_GL") or "egl").strip().lower()
+
+
 def note_gl_context(platform: str) -> None:
     """After a GL context was made: note this process as holding an EGL one."""
     global _EGL_PID
@@ -87,7 +92,7 @@ class OffscreenRenderer:
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         if mujoco.GLContext is not None:
-            platform = (os.environ.get("MUJOCO_GL") or "egl").strip().lower()
+            platform = gl_platform()
             check_gl_fork(platform)
             self._gl = mujoco.GLContext(self.width, self.height)
             note_gl_context(platform)

@@ -46,7 +46,7 @@ import numpy as np
 from scn_mujoco.arenas import WALL_HEIGHT, WALL_THICKNESS, Arena
 from scn_mujoco.errors import RenderError
 from scn_mujoco.io import current_umask
-from scn_mujoco.offscreen import OffscreenRenderer, check_gl_fork, note_gl_context
+from scn_mujoco.offscreen import OffscreenRenderer, check_gl_fork, gl_platform, note_gl_context
 from scn_mujoco.overlays import (  # noqa: F401  (re-exported: the overlay constants' old home)
     ARRIVED_FADE,
     TRAIL_FADE,
@@ -84,11 +84,6 @@ _PROBE_XML = """
 <mujoco><worldbody><light pos="0 0 1"/><geom type="sphere" size="0.1"/></worldbody></mujoco>
 """
 
-
-
-def gl_platform() -> str:
-    """The offscreen GL platform in use: ``MUJOCO_GL`` (lower case), ``egl`` when unset."""
-    return (os.environ.get("MUJOCO_GL") or "egl").strip().lower()
 
 
 def _install_hint(platform: str) -> str:

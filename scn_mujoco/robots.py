@@ -760,6 +760,8 @@ SPEED_CHECK_TIME = 2.0
 SPEED_CHECK_TARGET = 1.7
 #: The end of each speed check over which the speed is averaged and its swing measured [s].
 SPEED_SETTLE_TIME = 0.5
+#: Scenarios (the first ones) whose desired speeds a study's or a generation's speed note reads.
+SPEED_NOTE_SCENARIOS = 50
 #: A swing above this share of the target speed gets a note (an undamped servo, say).
 SPEED_SWING_NOTE = 0.25
 

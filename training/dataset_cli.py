@@ -97,13 +97,13 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _speed_note(spec: DatasetSpec) -> str | None:
     """The robots' speed note for a generation: every agent runs social force, asking for its
-    desired speed (the first 50 experiments' scenarios)."""
+    desired speed (the first ``SPEED_NOTE_SCENARIOS`` experiments' scenarios)."""
     from scn_mujoco.arenas import make_arena
-    from scn_mujoco.robots import load_robot, speed_note
+    from scn_mujoco.robots import SPEED_NOTE_SCENARIOS, load_robot, speed_note
     from scn_mujoco.scenarios import scenario_from_seed
 
     arena = make_arena(spec.arena)
-    wanted = max(min(p.v0, p.v_max) for e in range(min(spec.n_experiments, 50))
+    wanted = max(p.desired_speed for e in range(min(spec.n_experiments, SPEED_NOTE_SCENARIOS))
                  for p in scenario_from_seed(arena, spec.n_agents,
                                              experiment_seed(spec.seed, e)).sf_params)
     robot = load_robot(spec.robot)
